@@ -1,0 +1,68 @@
+"""mrenv: multi-robot PettingZoo environments on Pymunk physics.
+
+    import mrenv
+    env = mrenv.parallel_env("intersection", num_robots=8, render_mode="rgb_array")
+    obs, infos = env.reset(seed=0)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from mrenv.config import (
+    ROBOT_PRESETS,
+    EnvConfig,
+    LidarConfig,
+    LinkConfig,
+    RewardConfig,
+    RobotSpec,
+    robot_spec,
+)
+from mrenv.env import MultiRobotEnv, RobotState
+from mrenv.errors import ActionError, ConfigError, MrenvError, ScenarioError
+from mrenv.observation import ObservationLayout
+from mrenv.scenarios import scenario_names
+
+__version__ = "0.1.0"
+
+
+def parallel_env(scenario: str = "intersection", render_mode: str | None = None,
+                 **config: Any) -> MultiRobotEnv:
+    """A native PettingZoo ParallelEnv for `scenario` (see `scenario_names()`).
+
+    Keyword arguments are `EnvConfig` fields (num_robots, max_cycles, dt, substeps, robot, team,
+    lidar, link, reward, ...) or the scenario's own options (e.g. arm_width for intersection);
+    an unknown key raises ConfigError listing both sets.
+    """
+    return MultiRobotEnv(scenario=scenario, render_mode=render_mode, **config)
+
+
+def env(scenario: str = "intersection", render_mode: str | None = None, **config: Any):
+    """The AEC form of `parallel_env` (PettingZoo's parallel_to_aec conversion)."""
+    return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **config))
+
+
+def _register() -> None:
+    import pettingzoo
+
+    for name in scenario_names():
+        for kind, fn in (("parallel", "parallel_env"), ("aec", "env")):
+            try:
+                pettingzoo.register(kind, f"mrenv/{name}-v0", entry_point=f"mrenv:{fn}",
+                                    kwargs={"scenario": name})
+            except Exception:  # already registered (re-import)
+                pass
+
+
+_register()
+
+from mrenv.rollout import EpisodeResult, Policy, RandomPolicy, rollout  # noqa: E402
+
+__all__ = [
+    "ROBOT_PRESETS", "ActionError", "ConfigError", "EnvConfig", "EpisodeResult", "LidarConfig",
+    "LinkConfig", "MrenvError", "MultiRobotEnv", "ObservationLayout", "Policy", "RandomPolicy",
+    "RewardConfig", "RobotSpec", "RobotState", "ScenarioError", "env", "parallel_env",
+    "robot_spec", "rollout", "scenario_names",
+]

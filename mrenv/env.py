@@ -1,0 +1,426 @@
+"""The multi-robot ParallelEnv: reset / step, agent removal, observations, rewards and infos."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import gymnasium
+import numpy as np
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from mrenv.config import EnvConfig, RobotSpec
+from mrenv.errors import ActionError, ConfigError
+from mrenv.observation import ObservationLayout
+from mrenv.rewards import reward_terms, total_reward
+from mrenv.robots import TeamDynamics
+from mrenv.scenarios import ScenarioSpec, make_scenario
+from mrenv.sensors import Lidar, PeerLink
+from mrenv.tasks import TaskTracker
+from mrenv.world import World
+
+
+@dataclass(frozen=True)
+class RobotState:
+    """Ground-truth state of one robot, for evaluation and drawing (never part of an observation)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    heading: float
+    omega: float
+    shape: str
+    length: float
+    width: float
+    radius: float
+    model: str
+    active: bool
+
+
+class MultiRobotEnv(ParallelEnv):
+    """Teams of mobile robots on Pymunk physics with lidar, peer states and timed waypoints.
+
+    Make one with `mrenv.parallel_env(scenario, render_mode=None, **config)`.
+
+    **Agents** `robot_0 ... robot_{N-1}`. A robot that reaches its final waypoint is terminated and
+    leaves `env.agents` (its body leaves the physics); with `collision_terminates=True` a robot
+    that touches anything is terminated too. Every remaining robot is truncated at `max_cycles`.
+
+    **Action** `Box(-1, 1, (2,), float32)` per robot, scaled by the robot's limits: an
+    acceleration (holonomic) or (v, omega) (differential drive). Values outside [-1, 1] are
+    clipped; NaN/inf, a wrong shape or an unknown or finished agent raise `ActionError`. An
+    active agent missing from the action dict gets the zero action.
+
+    **Observation** a flat `Box(float32)`; `env.layout` (an `ObservationLayout`) names its
+    fields: own state, body and limits, the next waypoints with the time left to each, lidar
+    ranges and scan age, and the nearest heard peers' time-stamped (p, v, a, size).
+
+    **Reward** `sum(weight * term)` over the named terms in `mrenv.rewards` (progress, arrival,
+    collision, lateness, effort); the terms are in `infos[agent]["reward_terms"]`.
+
+    **Infos** per agent: `time`, `outcome` ('running', 'arrived', 'collided', 'timeout'),
+    `waypoint_index`, `contacts` (robot / static contacts that began this step) and
+    `reward_terms`.
+
+    **Seeding** all randomness (scenario sampling, sensor noise, link dropout) comes from the
+    generator seeded by `reset(seed=...)`; the same seed and actions give bit-identical episodes.
+    """
+
+    metadata: dict[str, Any] = {
+        "render_modes": ["human", "rgb_array"],
+        "name": "mrenv_v0",
+        "render_fps": 25,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        scenario: str = "intersection",
+        render_mode: str | None = None,
+        config: EnvConfig | Mapping[str, Any] | None = None,
+        scenario_options: Mapping[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"render_mode = {render_mode!r}; allowed: None, "
+                              f"{self.metadata['render_modes']}")
+        env_keys = {f.name for f in fields(EnvConfig)}
+        probe = make_scenario(scenario)
+        scen_keys = {f.name for f in fields(probe.Options)}
+        cfg_dict: dict[str, Any] = {}
+        if isinstance(config, EnvConfig):
+            cfg_dict = {f.name: getattr(config, f.name) for f in fields(EnvConfig)}
+        elif config is not None:
+            cfg_dict = dict(config)
+        scen_dict = dict(scenario_options or {})
+        for key, value in kwargs.items():
+            if key in env_keys:
+                cfg_dict[key] = value
+            elif key in scen_keys:
+                scen_dict[key] = value
+            else:
+                raise ConfigError(
+                    f"unknown config key {key!r} for scenario {scenario!r}; allowed: env keys "
+                    f"{sorted(env_keys)} and {scenario} keys {sorted(scen_keys)}"
+                )
+        self.config = EnvConfig.from_dict(cfg_dict)
+        self.scenario_name = scenario
+        self.scenario = make_scenario(scenario, scen_dict)
+        self.render_mode = render_mode
+        self.metadata = dict(self.metadata, render_fps=max(1, round(1.0 / self.config.dt)))
+
+        cfg = self.config
+        self.specs: tuple[RobotSpec, ...] = cfg.robot_specs()
+        self.n = cfg.num_robots
+        self.possible_agents = [f"robot_{i}" for i in range(self.n)]
+        self.agent_index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.lidar = Lidar(cfg.lidar, cfg.dt)
+        self.layout = ObservationLayout(
+            num_waypoints=cfg.num_waypoints_obs,
+            num_rays=cfg.lidar.num_rays,
+            max_peers=cfg.link.max_peers,
+            ray_angles=tuple(float(a) for a in self.lidar.angles),
+            lidar_range=float(cfg.lidar.range),
+        )
+        self.dynamics = TeamDynamics(self.specs)
+        self._extent = np.array([s.extent for s in self.specs])
+        self._is_box = np.array([s.shape == "box" for s in self.specs], dtype=np.float64)
+        self._radius = np.array([s.bounding_radius for s in self.specs])
+        self._limits = np.column_stack((
+            self.dynamics.diff_drive.astype(np.float64), self.dynamics.max_speed,
+            self.dynamics.max_accel, self.dynamics.max_omega,
+        ))
+        self._circle_robot = np.array([s.shape == "circle" for s in self.specs])
+        self._obs_space = self._make_obs_space()
+        self._act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.agents: list[str] = []
+        self.overlays: dict[str, Any] = {}
+        self._renderer: Any = None
+        self.np_random, _ = seeding.np_random(None)
+        self._seed_used: int | None = None
+
+    # --- spaces -------------------------------------------------------------------------------
+    def _make_obs_space(self) -> gymnasium.spaces.Box:
+        lay = self.layout
+        low = np.full(lay.size, -np.inf, dtype=np.float32)
+        high = np.full(lay.size, np.inf, dtype=np.float32)
+        lid = lay.slices["lidar"]
+        low[lid], high[lid] = 0.0, lay.lidar_range
+        low[lay.slices["lidar_age"]] = 0.0
+        low[lay.slices["time"]] = 0.0
+        low[lay.slices["heading"]], high[lay.slices["heading"]] = -1.0, 1.0
+        return gymnasium.spaces.Box(low, high, dtype=np.float32)
+
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        return self._act_space
+
+    # --- reset --------------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        if seed is not None or self._seed_used is None:
+            self.np_random, self._seed_used = seeding.np_random(seed)
+        cfg = self.config
+        spec = self.scenario.build(self.specs, self.np_random)
+        self.scenario_spec: ScenarioSpec = spec
+        self.world = World(self.specs, cfg.dt / cfg.substeps)
+        for seg in spec.walls:
+            self.world.add_wall(seg[:2], seg[2:])
+        for c in spec.circles:
+            self.world.add_circle(c[:2], c[2])
+        for poly in spec.polygons:
+            self.world.add_polygon(poly)
+        self.world.add_robots(spec.starts, spec.headings)
+        self._static_segments = np.vstack((spec.walls, spec.polygon_segments()))
+        self._static_circles = np.asarray(spec.circles, dtype=np.float64).reshape(-1, 3)
+
+        n = self.n
+        self.time = 0.0
+        self.cycle = 0
+        self.pos = spec.starts.astype(np.float64).copy()
+        self.vel = np.zeros((n, 2))
+        self.acc = np.zeros((n, 2))
+        self.heading = spec.headings.astype(np.float64).copy()
+        self.omega = np.zeros(n)
+        self.active = np.ones(n, dtype=bool)
+        self.outcome = ["running"] * n
+        self.robot_contacts = np.zeros(n, dtype=np.int64)
+        self.static_contacts = np.zeros(n, dtype=np.int64)
+        self.contact_log: list[tuple[float, int, int]] = []
+        self.tasks = TaskTracker(spec.waypoints, cfg.waypoint_tolerance, cfg.goal_tolerance)
+        self.link = PeerLink(cfg.link, n, self._extent, self._is_box)
+        self.scan = np.full((n, cfg.lidar.num_rays), cfg.lidar.range)
+        self.scan_time = -math.inf
+        self.last_actions = np.zeros((n, 2))
+        self._prev_dist = self.tasks.distance(self.pos)
+        self.agents = list(self.possible_agents)
+        self.overlays = {}
+        self._sense()
+        obs = self._observe(np.arange(n))
+        infos = {a: self._info(i, None) for i, a in enumerate(self.agents)}
+        if self.render_mode == "human":
+            self.render()
+        return obs, infos
+
+    # --- step ---------------------------------------------------------------------------------
+    def _check_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
+        if not isinstance(actions, Mapping):
+            raise ActionError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        out = np.zeros((self.n, 2))
+        for agent, act in actions.items():
+            i = self.agent_index.get(agent)
+            if i is None:
+                raise ActionError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+            if not self.active[i]:
+                raise ActionError(f"agent {agent!r} is no longer active ({self.outcome[i]}); "
+                                  f"active agents are {self.agents}")
+            try:
+                a = np.asarray(act, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ActionError(f"action for {agent!r} is not numeric: {act!r}") from exc
+            if a.shape != (2,):
+                raise ActionError(f"action for {agent!r} has shape {a.shape}; expected (2,)")
+            if not np.isfinite(a).all():
+                raise ActionError(f"action for {agent!r} contains NaN or inf: {a.tolist()}; "
+                                  "allowed: finite values (clipped to [-1, 1])")
+            out[i] = a
+        return np.clip(out, -1.0, 1.0)
+
+    def step(self, actions: Mapping[str, Any]):
+        if not self.agents:
+            raise ActionError("step() called on a finished episode; call reset() first")
+        acts = self._check_actions(actions)
+        cfg = self.config
+        cmd = self.dynamics.commands(acts)
+        v_start = self.vel.copy()
+        h = cfg.dt / cfg.substeps
+        for _ in range(cfg.substeps):
+            state = self.world.read_state()
+            v, w = self.dynamics.substep(state, cmd, h)
+            self.world.step(v, w)
+        state = self.world.read_state()
+        self.heading = state[:, 0]
+        self.pos = state[:, 1:3]
+        self.vel = state[:, 3:5]
+        self.omega = state[:, 5]
+        self.acc = (self.vel - v_start) / cfg.dt
+        self.time = round(self.time + cfg.dt, 12)
+        self.cycle += 1
+        self.last_actions = acts
+
+        stepping = np.flatnonzero(self.active)
+        new_robot = np.zeros(self.n, dtype=np.int64)
+        new_static = np.zeros(self.n, dtype=np.int64)
+        for c in self.world.pop_contacts():
+            self.contact_log.append((self.time, c.a, c.b))
+            if c.is_static:
+                new_static[c.a] += 1
+            else:
+                new_robot[c.a] += 1
+                new_robot[c.b] += 1
+        self.robot_contacts += new_robot
+        self.static_contacts += new_static
+
+        dist_old = self.tasks.distance(self.pos)
+        reached = self.tasks.update(self.pos, self.time, self.active)
+        reached_goal = self.tasks.done & self.active
+        target_t = self.tasks.target()[:, 2]
+        late = self.active & ~self.tasks.done & (self.time > target_t)
+        terms = reward_terms(self._prev_dist, dist_old, reached, reached_goal,
+                             new_robot + new_static, late, acts, cfg.dt)
+        rewards_arr = total_reward(terms, cfg.reward)
+        self._prev_dist = self.tasks.distance(self.pos)
+
+        terminated = reached_goal.copy()
+        for i in np.flatnonzero(reached_goal):
+            self.outcome[i] = "arrived"
+        if cfg.collision_terminates:
+            crashed = self.active & ~reached_goal & ((new_robot + new_static) > 0)
+            for i in np.flatnonzero(crashed):
+                self.outcome[i] = "collided"
+            terminated |= crashed
+        truncate = self.cycle >= cfg.max_cycles
+        self._sense()
+
+        obs = self._observe(stepping)
+        rewards, terms_out, truncs, infos = {}, {}, {}, {}
+        for i in stepping:
+            agent = self.possible_agents[i]
+            rewards[agent] = float(rewards_arr[i])
+            terms_out[agent] = bool(terminated[i])
+            truncs[agent] = bool(truncate and not terminated[i])
+            if truncs[agent]:
+                self.outcome[i] = "timeout"
+            infos[agent] = self._info(i, terms, new_robot[i], new_static[i])
+        for i in stepping:
+            if terminated[i] or truncate:
+                self.active[i] = False
+                self.world.remove_robot(int(i))
+        self.agents = [a for a in self.agents if self.active[self.agent_index[a]]]
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terms_out, truncs, infos
+
+    # --- sensing and observations -------------------------------------------------------------
+    def _robot_primitives(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Scene primitives for the lidar: static ones plus every active robot's footprint."""
+        act = self.active
+        circ = self._circle_robot & act
+        ci = np.flatnonzero(circ)
+        robot_circles = np.column_stack((self.pos[ci], self._radius[ci]))
+        bi = np.flatnonzero(~self._circle_robot & act)
+        if len(bi):
+            half_l = 0.5 * self._extent[bi, 0]
+            half_w = 0.5 * self._extent[bi, 1]
+            c, s = np.cos(self.heading[bi]), np.sin(self.heading[bi])
+            corners = np.stack([
+                self.pos[bi] + np.column_stack((sx * half_l * c - sy * half_w * s,
+                                                sx * half_l * s + sy * half_w * c))
+                for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))
+            ], axis=1)  # (B, 4, 2)
+            box_segs = np.concatenate((corners, np.roll(corners, -1, axis=1)), axis=2)
+            box_segs = box_segs.reshape(-1, 4)
+            box_owner = np.repeat(bi, 4)
+        else:
+            box_segs, box_owner = np.zeros((0, 4)), np.zeros(0, dtype=np.int64)
+        segs = np.vstack((self._static_segments, box_segs))
+        seg_owner = np.concatenate((np.full(len(self._static_segments), -1), box_owner))
+        circles = np.vstack((self._static_circles, robot_circles))
+        circ_owner = np.concatenate((np.full(len(self._static_circles), -1), ci))
+        return segs, seg_owner, circles, circ_owner
+
+    def _sense(self) -> None:
+        if self.lidar.due(self.time, self.scan_time):
+            idx = np.flatnonzero(self.active)
+            if len(idx):
+                segs, so, circles, co = self._robot_primitives()
+                # owner ids must be relative to the scanning subset
+                remap = np.full(self.n + 1, -1)
+                remap[idx] = np.arange(len(idx))
+                so_r = np.where(so >= 0, remap[so], -1)
+                co_r = np.where(co >= 0, remap[co], -1)
+                self.scan[idx] = self.lidar.scan(self.pos[idx], self.heading[idx], segs, circles,
+                                                 so_r, co_r, self.np_random)
+            self.scan_time = self.time
+        self.link.update(self.time, self.pos, self.vel, self.acc, self.active, self.np_random)
+
+    def _observe(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+        lay, sl = self.layout, self.layout.slices
+        n = self.n
+        o = np.empty((n, lay.size), dtype=np.float64)
+        o[:, sl["time"]] = self.time
+        o[:, sl["position"]] = self.pos
+        o[:, sl["velocity"]] = self.vel
+        o[:, sl["acceleration"]] = self.acc
+        o[:, sl["heading"]] = np.column_stack((np.cos(self.heading), np.sin(self.heading)))
+        o[:, sl["omega"]] = self.omega[:, None]
+        o[:, sl["body"]] = np.column_stack((self._extent, self._is_box, self._radius))
+        o[:, sl["limits"]] = self._limits
+        o[:, sl["waypoints"]] = self.tasks.upcoming(self.time, lay.num_waypoints).reshape(n, -1)
+        o[:, sl["lidar"]] = self.scan
+        o[:, sl["lidar_age"]] = self.time - self.scan_time
+        o[:, sl["peers"]] = self.link.rows(self.time, self.pos).reshape(n, -1)
+        o32 = o.astype(np.float32)
+        return {self.possible_agents[i]: o32[i] for i in idx}
+
+    def _info(self, i: int, terms: dict[str, np.ndarray] | None, robot_c: int = 0,
+              static_c: int = 0) -> dict[str, Any]:
+        return {
+            "time": self.time,
+            "outcome": self.outcome[i],
+            "waypoint_index": int(self.tasks.index[i]),
+            "contacts": {"robot": int(robot_c), "static": int(static_c)},
+            "reward_terms": {} if terms is None else {k: float(v[i]) for k, v in terms.items()},
+        }
+
+    # --- evaluation and drawing ---------------------------------------------------------------
+    def robot_states(self) -> dict[str, RobotState]:
+        """Ground truth of every robot (active or not), for evaluation and drawing."""
+        out = {}
+        for i, agent in enumerate(self.possible_agents):
+            s = self.specs[i]
+            out[agent] = RobotState(
+                position=self.pos[i].copy(), velocity=self.vel[i].copy(),
+                acceleration=self.acc[i].copy(), heading=float(self.heading[i]),
+                omega=float(self.omega[i]), shape=s.shape, length=float(self._extent[i, 0]),
+                width=float(self._extent[i, 1]), radius=float(self._radius[i]), model=s.model,
+                active=bool(self.active[i]),
+            )
+        return out
+
+    def waypoints(self, agent: str) -> np.ndarray:
+        """The full (W, 3) waypoint list x, y, t of an agent (the observation shows the next few)."""
+        i = self.agent_index[agent]
+        return self.tasks.points[i, : self.tasks.count[i]].copy()
+
+    def set_overlays(self, overlays: Mapping[str, Any]) -> None:
+        """Drawings a policy hands in for the next render (see `mrenv.render.Overlay`)."""
+        self.overlays = dict(overlays)
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        if self._renderer is None:
+            from mrenv.render import Renderer
+
+            self._renderer = Renderer(mode=self.render_mode, fps=self.metadata["render_fps"])
+        from mrenv.render import snapshot
+
+        return self._renderer.draw(snapshot(self), self.overlays)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state

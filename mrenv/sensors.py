@@ -1,0 +1,202 @@
+"""Sensors: a batched numpy 2D lidar and the peer-state link.
+
+The lidar holds only its settings; `cast` intersects every ray of every robot with every segment
+and circle of the scene at once (one broadcast per primitive kind). It agrees with pymunk's
+`segment_query_first` (tests/mrenv/test_lidar.py) and is several times faster than calling it per
+ray.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from mrenv.config import LidarConfig, LinkConfig
+
+_EPS = 1e-12
+
+
+def ray_angles(cfg: LidarConfig) -> np.ndarray:
+    """Ray angles relative to the heading (rad). A full circle starts at 0 and steps evenly;
+    a partial field of view is centred on the heading with rays at the cell centres."""
+    n = cfg.num_rays
+    if cfg.fov >= 2.0 * math.pi - 1e-9:
+        return np.arange(n) * (2.0 * math.pi / n)
+    step = cfg.fov / n
+    return -0.5 * cfg.fov + (np.arange(n) + 0.5) * step
+
+
+def cast_rays(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    max_range: float,
+    segments: np.ndarray,
+    circles: np.ndarray,
+    segment_owner: np.ndarray | None = None,
+    circle_owner: np.ndarray | None = None,
+) -> np.ndarray:
+    """Distance along each ray to the first hit, `max_range` when nothing is hit.
+
+    origins (N, 2) and directions (N, R, 2, unit) give N robots' R rays; segments (S, 4) are
+    x1, y1, x2, y2; circles (C, 3) are x, y, r. `*_owner` (S,) / (C,) name the robot a primitive
+    belongs to (-1 for static ones): a robot's rays skip its own shape. A ray that starts inside
+    a circle returns 0, as pymunk does.
+    """
+    n, r = directions.shape[:2]
+    best = np.full((n, r), float(max_range))
+    ox = origins[:, 0][:, None, None]
+    oy = origins[:, 1][:, None, None]
+    dx = directions[..., 0][..., None]
+    dy = directions[..., 1][..., None]
+    if len(segments):
+        ax, ay = segments[:, 0], segments[:, 1]
+        ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
+        wx, wy = ax - ox, ay - oy  # (N, 1, S)
+        denom = dx * ey - dy * ex  # (N, R, S)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (wx * ey - wy * ex) / denom
+            s = (wx * dy - wy * dx) / denom
+        ok = (np.abs(denom) > _EPS) & (t >= 0.0) & (s >= 0.0) & (s <= 1.0)
+        if segment_owner is not None:
+            ok &= (segment_owner[None, :] != np.arange(n)[:, None])[:, None, :]
+        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
+    if len(circles):
+        fx = ox - circles[:, 0]  # (N, 1, C)
+        fy = oy - circles[:, 1]
+        b = fx * dx + fy * dy  # (N, R, C)
+        c = fx * fx + fy * fy - circles[:, 2] ** 2  # (N, 1, C)
+        disc = b * b - c
+        with np.errstate(invalid="ignore"):
+            t = -b - np.sqrt(disc)
+        hit = (disc >= 0.0) & (t >= 0.0)
+        inside = np.broadcast_to(c <= 0.0, hit.shape)
+        t = np.where(inside, 0.0, t)
+        ok = hit | inside
+        if circle_owner is not None:
+            ok &= (circle_owner[None, :] != np.arange(n)[:, None])[:, None, :]
+        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
+    return best
+
+
+class Lidar:
+    """Per-robot 2D lidar: settings, ray directions, scan timing and noise."""
+
+    def __init__(self, cfg: LidarConfig, dt: float) -> None:
+        self.cfg = cfg
+        self.angles = ray_angles(cfg)
+        self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
+        self.dt = dt
+
+    def due(self, time: float, last_scan_time: float) -> bool:
+        """Whether a new scan is taken at `time` (every step when rate_hz is None)."""
+        if self.period == 0.0 or last_scan_time == -math.inf:
+            return True
+        return time - last_scan_time >= self.period - 1e-9
+
+    def scan(
+        self,
+        positions: np.ndarray,
+        headings: np.ndarray,
+        segments: np.ndarray,
+        circles: np.ndarray,
+        segment_owner: np.ndarray,
+        circle_owner: np.ndarray,
+        rng: np.random.Generator,
+    ) -> np.ndarray:
+        """Ranges (N, num_rays), with range noise, clipped to [0, range]."""
+        theta = headings[:, None] + self.angles[None, :]
+        dirs = np.stack((np.cos(theta), np.sin(theta)), axis=-1)
+        ranges = cast_rays(positions, dirs, self.cfg.range, segments, circles,
+                           segment_owner, circle_owner)
+        if self.cfg.noise_std > 0.0:
+            hit = ranges < self.cfg.range
+            noise = rng.normal(0.0, self.cfg.noise_std, size=ranges.shape)
+            ranges = np.where(hit, np.clip(ranges + noise, 0.0, self.cfg.range), ranges)
+        return ranges
+
+
+# Columns of one peer message / observation row.
+PEER_FIELDS = ("present", "px", "py", "vx", "vy", "ax", "ay", "length", "width", "is_box", "age")
+PEER_COLS = {name: i for i, name in enumerate(PEER_FIELDS)}
+
+
+class PeerLink:
+    """Broadcast of time-stamped robot states with range, rate, latency, dropout and noise.
+
+    Every robot keeps the newest delivered message from each peer. A message carries the sender's
+    (p, v, a) at its send time, its footprint (length, width, is_box) and the send time; the
+    observation reports its age. Robots that left the episode stop sending and are forgotten.
+    """
+
+    def __init__(self, cfg: LinkConfig, n: int, extents: np.ndarray, is_box: np.ndarray) -> None:
+        self.cfg = cfg
+        self.n = n
+        self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
+        self.extents = extents
+        self.is_box = is_box
+        self.reset()
+
+    def reset(self) -> None:
+        n = self.n
+        self.last_send = -math.inf
+        self.pending: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, msg, delivered)
+        self.msg = np.zeros((n, n, 7))  # receiver, sender: px py vx vy ax ay t_sent
+        self.have = np.zeros((n, n), dtype=bool)
+
+    def update(
+        self,
+        time: float,
+        pos: np.ndarray,
+        vel: np.ndarray,
+        acc: np.ndarray,
+        active: np.ndarray,
+        rng: np.random.Generator,
+    ) -> None:
+        """Send (when due) and deliver (when their latency has passed) messages at `time`."""
+        cfg = self.cfg
+        n = self.n
+        if self.period == 0.0 or time - self.last_send >= self.period - 1e-9:
+            self.last_send = time
+            state = np.concatenate((pos, vel, acc, np.full((n, 1), time)), axis=1)
+            if cfg.noise_std > 0.0:
+                state[:, 0:2] += rng.normal(0.0, cfg.noise_std, size=(n, 2))
+                state[:, 2:4] += rng.normal(0.0, 0.1 * cfg.noise_std, size=(n, 2))
+            ok = np.broadcast_to(active[None, :] & active[:, None], (n, n)).copy()
+            np.fill_diagonal(ok, False)
+            if math.isfinite(cfg.comm_range):
+                d = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
+                ok &= d <= cfg.comm_range
+            if cfg.dropout > 0.0:
+                ok &= rng.random((n, n)) >= cfg.dropout
+            self.pending.append((time, state, ok))
+        keep = []
+        for sent, state, ok in self.pending:
+            if sent + cfg.latency_s <= time + 1e-9:
+                self.msg[ok] = np.broadcast_to(state[None], (n, n, 7))[ok]
+                self.have |= ok
+            else:
+                keep.append((sent, state, ok))
+        self.pending = keep
+        self.have &= active[None, :]
+
+    def rows(self, time: float, pos: np.ndarray) -> np.ndarray:
+        """(N, max_peers, len(PEER_FIELDS)) rows: each receiver's nearest heard peers first."""
+        n, k = self.n, self.cfg.max_peers
+        out = np.zeros((n, k, len(PEER_FIELDS)))
+        if not self.have.any():
+            return out
+        d = np.hypot(self.msg[..., 0] - pos[:, None, 0], self.msg[..., 1] - pos[:, None, 1])
+        d = np.where(self.have, d, np.inf)
+        kk = min(k, n)
+        order = np.argsort(d, axis=1, kind="stable")[:, :kk]
+        sel = np.take_along_axis(self.have, order, axis=1)
+        msg = np.take_along_axis(self.msg, order[..., None], axis=1)
+        rows = out[:, :kk]
+        rows[..., 0] = sel
+        rows[..., 1:7] = msg[..., 0:6]
+        rows[..., 7:9] = self.extents[order]
+        rows[..., 9] = self.is_box[order]
+        rows[..., 10] = time - msg[..., 6]
+        rows[~sel] = 0.0
+        return out

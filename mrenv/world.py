@@ -1,0 +1,180 @@
+"""The physical world: the only module that imports pymunk.
+
+Robots are dynamic bodies (a circle, or a box for specs with length and width); walls are static
+segments; obstacles are static circles and polygons. Robot state moves between numpy and pymunk
+through `pymunk.batch`, one call per substep, so a step costs the same few calls for any team.
+
+Robots are never removed from the space while an episode runs: removing a body reorders
+Chipmunk's body array (swap-remove), which would break the batched layout. A robot that leaves the
+episode has its shape removed and its velocity held at zero instead.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+import pymunk.batch as pb
+
+from mrenv.config import RobotSpec
+
+ROBOT = 1
+STATIC = 2
+
+_STATE_FIELDS = (
+    pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
+    | pb.BodyFields.ANGULAR_VELOCITY
+)
+_VEL_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A contact that began during a step: robot `a` touched robot `b` or (b = -1) the static world."""
+
+    a: int
+    b: int
+
+    @property
+    def is_static(self) -> bool:
+        return self.b < 0
+
+
+class World:
+    """Pymunk space holding robots, walls and obstacles, stepped with batched state transfer."""
+
+    def __init__(self, specs: Sequence[RobotSpec], substep: float) -> None:
+        self.specs = tuple(specs)
+        self.substep = float(substep)
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = 10
+        self.bodies: list[pymunk.Body] = []
+        self.robot_shapes: list[pymunk.Shape] = []
+        self.static_shapes: list[pymunk.Shape] = []
+        self._shape_owner: dict[pymunk.Shape, int] = {}
+        self._new_contacts: list[Contact] = []
+        self._removed = np.zeros(len(self.specs), dtype=bool)
+        self.space.on_collision(ROBOT, ROBOT, begin=self._on_robot_robot)
+        self.space.on_collision(ROBOT, STATIC, begin=self._on_robot_static)
+
+    # --- building -----------------------------------------------------------------------------
+    def add_wall(self, a: Sequence[float], b: Sequence[float], radius: float = 0.0) -> None:
+        seg = pymunk.Segment(self.space.static_body, tuple(a), tuple(b), radius)
+        self._add_static(seg)
+
+    def add_circle(self, center: Sequence[float], radius: float) -> None:
+        shape = pymunk.Circle(self.space.static_body, radius, tuple(center))
+        self._add_static(shape)
+
+    def add_polygon(self, vertices: Sequence[Sequence[float]]) -> None:
+        shape = pymunk.Poly(self.space.static_body, [tuple(v) for v in vertices])
+        self._add_static(shape)
+
+    def _add_static(self, shape: pymunk.Shape) -> None:
+        shape.collision_type = STATIC
+        shape.friction = 0.5
+        shape.elasticity = 0.0
+        self.space.add(shape)
+        self.static_shapes.append(shape)
+
+    def add_robots(self, positions: np.ndarray, headings: np.ndarray) -> None:
+        """Create one body per spec at the given poses (call once, after the static geometry)."""
+        for i, spec in enumerate(self.specs):
+            if spec.shape == "circle":
+                moment = pymunk.moment_for_circle(spec.mass, 0.0, spec.radius)
+            else:
+                moment = pymunk.moment_for_box(spec.mass, (spec.length, spec.width))
+            if spec.model == "holonomic":
+                moment = float("inf")  # a multirotor at fixed altitude does not yaw from contacts
+            body = pymunk.Body(spec.mass, moment)
+            body.position = (float(positions[i, 0]), float(positions[i, 1]))
+            body.angle = float(headings[i])
+            if spec.shape == "circle":
+                shape: pymunk.Shape = pymunk.Circle(body, spec.radius)
+            else:
+                shape = pymunk.Poly.create_box(body, (spec.length, spec.width))
+            shape.collision_type = ROBOT
+            shape.friction = 0.5
+            shape.elasticity = 0.0
+            shape.filter = pymunk.ShapeFilter(group=i + 1)  # its own rays skip it
+            self.space.add(body, shape)
+            self.bodies.append(body)
+            self.robot_shapes.append(shape)
+            self._shape_owner[shape] = i
+        self._n = len(self.bodies)
+        self._buf = pb.Buffer()
+        self._set_arr = np.zeros((self._n, 3))
+        self._set_buf = pb.Buffer()
+        self._set_buf.set_float_buf(self._set_arr.reshape(-1))
+        state = self.read_state()
+        expected = np.array([[b.position.x, b.position.y] for b in self.bodies])
+        if not np.allclose(state[:, 1:3], expected):  # pragma: no cover - guards a pymunk change
+            raise RuntimeError("pymunk.batch body order differs from insertion order")
+
+    # --- contacts -----------------------------------------------------------------------------
+    def _on_robot_robot(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        s1, s2 = arbiter.shapes
+        a, b = self._shape_owner[s1], self._shape_owner[s2]
+        self._new_contacts.append(Contact(min(a, b), max(a, b)))
+
+    def _on_robot_static(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        s1, s2 = arbiter.shapes
+        owner = self._shape_owner.get(s1, self._shape_owner.get(s2))
+        if owner is not None:
+            self._new_contacts.append(Contact(owner, -1))
+
+    def pop_contacts(self) -> list[Contact]:
+        """Contacts that began since the last call."""
+        out, self._new_contacts = self._new_contacts, []
+        return out
+
+    # --- state --------------------------------------------------------------------------------
+    def read_state(self) -> np.ndarray:
+        """(N, 6) array: angle, x, y, vx, vy, omega of every robot."""
+        self._buf.clear()
+        pb.get_space_bodies(self.space, _STATE_FIELDS, self._buf)
+        flat = np.frombuffer(self._buf.float_buf(), dtype=np.float64)
+        return flat[: self._n * 6].reshape(self._n, 6).copy()
+
+    def step(self, velocities: np.ndarray, omegas: np.ndarray) -> None:
+        """Set every robot's velocity (N,2) and angular velocity (N,), then advance one substep."""
+        arr = self._set_arr
+        arr[:, 0:2] = velocities
+        arr[:, 2] = omegas
+        arr[self._removed] = 0.0
+        pb.set_space_bodies(self.space, _VEL_FIELDS, self._set_buf)
+        self.space.step(self.substep)
+
+    def remove_robot(self, i: int) -> None:
+        """Take robot i out of the episode: its shape leaves the space, its body stays parked."""
+        if self._removed[i]:
+            return
+        self._removed[i] = True
+        self.space.remove(self.robot_shapes[i])
+
+    @property
+    def removed(self) -> np.ndarray:
+        return self._removed.copy()
+
+    # --- pickling: pymunk buffers and cffi handles are rebuilt ---------------------------------
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in ("_buf", "_set_buf"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if "_set_arr" in state:
+            self._buf = pb.Buffer()
+            self._set_buf = pb.Buffer()
+            self._set_buf.set_float_buf(self._set_arr.reshape(-1))
+
+    # --- reference queries (tests compare the numpy lidar against these) ----------------------
+    def segment_query_first(self, robot: int, start: Sequence[float], end: Sequence[float]):
+        """pymunk's own first hit along a segment, skipping robot `robot`'s shape."""
+        flt = pymunk.ShapeFilter(group=robot + 1)
+        return self.space.segment_query_first(tuple(start), tuple(end), 0.0, flt)
