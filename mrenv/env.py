@@ -239,11 +239,9 @@ class MultiRobotEnv(ParallelEnv):
         cfg = self.config
         cmd = self.dynamics.commands(acts)
         v_start = self.vel.copy()
-        h = cfg.dt / cfg.substeps
-        for _ in range(cfg.substeps):
-            state = self.world.read_state()
-            v, w = self.dynamics.substep(state, cmd, h)
-            self.world.step(v, w)
+        state = self.world.read_state()
+        accel, dd_vel, dd_omega = self.dynamics.plan_step(state, cmd, cfg.dt, cfg.substeps)
+        self.world.step(accel, dd_vel, dd_omega)
         state = self.world.read_state()
         self.heading = state[:, 0]
         self.pos = state[:, 1:3]
@@ -268,7 +266,7 @@ class MultiRobotEnv(ParallelEnv):
         self.static_contacts += new_static
 
         dist_old = self.tasks.distance(self.pos)
-        reached = self.tasks.update(self.pos, self.time, self.active)
+        reached = self.tasks.update(self.pos, self.time, self.active, dist_old)
         reached_goal = self.tasks.done & self.active
         target_t = self.tasks.target()[:, 2]
         late = self.active & ~self.tasks.done & (self.time > target_t)
@@ -311,9 +309,10 @@ class MultiRobotEnv(ParallelEnv):
     def _robot_primitives(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Scene primitives for the lidar: static ones plus every active robot's footprint."""
         act = self.active
-        circ = self._circle_robot & act
-        ci = np.flatnonzero(circ)
-        robot_circles = np.column_stack((self.pos[ci], self._radius[ci]))
+        ci = np.flatnonzero(self._circle_robot & act)
+        robot_circles = np.empty((len(ci), 3))
+        robot_circles[:, 0:2] = self.pos[ci]
+        robot_circles[:, 2] = self._radius[ci]
         bi = np.flatnonzero(~self._circle_robot & act)
         if len(bi):
             half_l = 0.5 * self._extent[bi, 0]

@@ -1,11 +1,12 @@
 """Robot models: turn normalised actions into body velocities, one physics substep at a time.
 
-Both models are vectorised over the team (mixed teams allowed) and act on the velocity the body
-has after the last substep, so contact impulses computed by pymunk carry over.
+Both models are vectorised over the team (mixed teams allowed) and start from the velocity the
+body has after the last step, so contact impulses computed by pymunk carry over.
 
 - Holonomic (a multirotor at fixed altitude): action a in [-1, 1]^2 is an acceleration
-  `a * max_accel`, its norm clipped to `max_accel`. Per substep h (semi-implicit Euler, as pymunk
-  integrates): v <- v + a h, then |v| clipped to `max_speed`; heading stays fixed.
+  `a * max_accel`, its norm clipped to `max_accel`, applied as a force m a through every substep
+  (pymunk integrates semi-implicit Euler: v <- v + a h, p <- p + v h), shortened so that the
+  speed at the end of the step stays within `max_speed`; heading stays fixed.
 - Differential drive (a ground robot): action (v, omega) in [-1, 1]^2 is a command
   `(v * max_speed, omega * max_omega)`; the forward speed and yaw rate move toward it at most
   `max_accel * h` and `max_alpha * h` per substep. The wheels allow no sideways slip, so the body
@@ -48,34 +49,44 @@ class TeamDynamics:
         cmd[self.diff_drive, 1] = actions[self.diff_drive, 1] * self.max_omega[self.diff_drive]
         return cmd
 
-    def substep(
-        self, state: np.ndarray, cmd: np.ndarray, h: float
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Velocities (N, 2) and yaw rates (N,) to apply for the next substep of length h.
+    def plan_step(
+        self, state: np.ndarray, cmd: np.ndarray, dt: float, substeps: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What to apply during the next control step, from the (N, 6) state at its start.
 
-        `state` is the (N, 6) array angle, x, y, vx, vy, omega from `World.read_state`.
+        Returns the constant acceleration of every robot (N, 2; zero for diff-drive rows) and,
+        for the diff-drive robots in order, their velocity (substeps, D, 2) and yaw rate
+        (substeps, D) for each substep.
+
+        Holonomic speed limit: the acceleration is chosen so that the velocity at the end of the
+        step is the projection of v + a dt onto the disc |v| <= max_speed (never a larger change
+        than commanded, since the projection is non-expansive).
         """
-        angle = state[:, 0]
-        vel = state[:, 3:5].copy()
-        omega = state[:, 5].copy()
-
-        # holonomic: integrate acceleration, clip speed
-        holo = self.holonomic
-        v_h = vel[holo] + cmd[holo] * h
-        speed = np.hypot(v_h[:, 0], v_h[:, 1])
-        vmax = self.max_speed[holo]
-        v_h *= np.minimum(1.0, vmax / np.maximum(speed, 1e-12))[:, None]
-        vel[holo] = v_h
-        omega[holo] = 0.0
-
+        vel = state[:, 3:5]
+        acc = np.where(self.holonomic[:, None], cmd, 0.0)
+        v_end = vel + acc * dt
+        speed = np.hypot(v_end[:, 0], v_end[:, 1])
+        over = self.holonomic & (speed > self.max_speed)
+        if over.any():
+            v_lim = v_end[over] * (self.max_speed[over] / speed[over])[:, None]
+            acc[over] = (v_lim - vel[over]) / dt
         dd = self.diff_drive
-        if dd.any():
-            c, s = np.cos(angle[dd]), np.sin(angle[dd])
+        nd = int(dd.sum())
+        dd_vel = np.zeros((substeps, nd, 2))
+        dd_omega = np.zeros((substeps, nd))
+        if nd:
+            h = dt / substeps
+            angle = state[dd, 0].copy()
+            c, s = np.cos(angle), np.sin(angle)
             v_fwd = vel[dd, 0] * c + vel[dd, 1] * s
-            dv = np.clip(cmd[dd, 0] - v_fwd, -self.max_accel[dd] * h, self.max_accel[dd] * h)
-            v_fwd = np.clip(v_fwd + dv, -self.max_speed[dd], self.max_speed[dd])
-            dw = np.clip(cmd[dd, 1] - omega[dd], -self.max_alpha[dd] * h, self.max_alpha[dd] * h)
-            omega[dd] = np.clip(omega[dd] + dw, -self.max_omega[dd], self.max_omega[dd])
-            vel[dd, 0] = v_fwd * c
-            vel[dd, 1] = v_fwd * s
-        return vel, omega
+            omega = state[dd, 5].copy()
+            amax, alpha = self.max_accel[dd] * h, self.max_alpha[dd] * h
+            vmax, wmax = self.max_speed[dd], self.max_omega[dd]
+            for k in range(substeps):
+                v_fwd = np.clip(v_fwd + np.clip(cmd[dd, 0] - v_fwd, -amax, amax), -vmax, vmax)
+                omega = np.clip(omega + np.clip(cmd[dd, 1] - omega, -alpha, alpha), -wmax, wmax)
+                dd_vel[k, :, 0] = v_fwd * np.cos(angle)
+                dd_vel[k, :, 1] = v_fwd * np.sin(angle)
+                dd_omega[k] = omega
+                angle = angle + omega * h
+        return acc, dd_vel, dd_omega

@@ -29,7 +29,7 @@ def ray_angles(cfg: LidarConfig) -> np.ndarray:
 
 def cast_rays(
     origins: np.ndarray,
-    directions: np.ndarray,
+    angles: np.ndarray,
     max_range: float,
     segments: np.ndarray,
     circles: np.ndarray,
@@ -38,44 +38,46 @@ def cast_rays(
 ) -> np.ndarray:
     """Distance along each ray to the first hit, `max_range` when nothing is hit.
 
-    origins (N, 2) and directions (N, R, 2, unit) give N robots' R rays; segments (S, 4) are
+    origins (N, 2) and absolute ray angles (N, R) give N robots' R rays; segments (S, 4) are
     x1, y1, x2, y2; circles (C, 3) are x, y, r. `*_owner` (S,) / (C,) name the robot a primitive
     belongs to (-1 for static ones): a robot's rays skip its own shape. A ray that starts inside
     a circle returns 0, as pymunk does.
+
+    Arrays are laid out (robot, primitive, ray) so that the reduction over primitives runs over
+    contiguous rows; masked entries become NaN, which every comparison below rejects.
     """
-    n, r = directions.shape[:2]
+    n, r = angles.shape
     best = np.full((n, r), float(max_range))
-    ox = origins[:, 0][:, None, None]
-    oy = origins[:, 1][:, None, None]
-    dx = directions[..., 0][..., None]
-    dy = directions[..., 1][..., None]
-    if len(segments):
-        ax, ay = segments[:, 0], segments[:, 1]
-        ex, ey = segments[:, 2] - ax, segments[:, 3] - ay
-        wx, wy = ax - ox, ay - oy  # (N, 1, S)
-        denom = dx * ey - dy * ex  # (N, R, S)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t = (wx * ey - wy * ex) / denom
-            s = (wx * dy - wy * dx) / denom
-        ok = (np.abs(denom) > _EPS) & (t >= 0.0) & (s >= 0.0) & (s <= 1.0)
-        if segment_owner is not None:
-            ok &= (segment_owner[None, :] != np.arange(n)[:, None])[:, None, :]
-        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
-    if len(circles):
-        fx = ox - circles[:, 0]  # (N, 1, C)
-        fy = oy - circles[:, 1]
-        b = fx * dx + fy * dy  # (N, R, C)
-        c = fx * fx + fy * fy - circles[:, 2] ** 2  # (N, 1, C)
-        disc = b * b - c
-        with np.errstate(invalid="ignore"):
-            t = -b - np.sqrt(disc)
-        hit = (disc >= 0.0) & (t >= 0.0)
-        inside = np.broadcast_to(c <= 0.0, hit.shape)
-        t = np.where(inside, 0.0, t)
-        ok = hit | inside
-        if circle_owner is not None:
-            ok &= (circle_owner[None, :] != np.arange(n)[:, None])[:, None, :]
-        best = np.minimum(best, np.where(ok, t, np.inf).min(axis=2))
+    own = np.arange(n)[:, None]
+    dirs = np.stack((np.cos(angles), np.sin(angles)), axis=1)  # (N, 2, R)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if len(segments):
+            ex = segments[:, 2] - segments[:, 0]
+            ey = segments[:, 3] - segments[:, 1]
+            wx = segments[None, :, 0] - origins[:, 0:1]  # (N, S): segment start - origin
+            wy = segments[None, :, 1] - origins[:, 1:2]
+            # o + t d = a + s e  ->  t = (w x e) / (d x e),  s = (w x d) / (d x e)
+            num_t = wx * ey - wy * ex
+            if segment_owner is not None:
+                num_t = np.where(segment_owner[None, :] == own, np.nan, num_t)
+            inv = 1.0 / (np.column_stack((ey, -ex)) @ dirs)  # (N, S, R)
+            t = num_t[:, :, None] * inv
+            s = (np.stack((-wy, wx), axis=2) @ dirs) * inv
+            t = np.where((t >= 0.0) & (s >= 0.0) & (s <= 1.0), t, np.inf)
+            np.minimum(best, t.min(axis=1), out=best)
+        if len(circles):
+            fx = origins[:, 0:1] - circles[None, :, 0]  # (N, C)
+            fy = origins[:, 1:2] - circles[None, :, 1]
+            c = fx * fx + fy * fy - circles[None, :, 2] ** 2
+            if circle_owner is not None:
+                c = np.where(circle_owner[None, :] == own, np.nan, c)
+            b = np.stack((fx, fy), axis=2) @ dirs  # (N, C, R)
+            t = -b - np.sqrt(b * b - c[:, :, None])
+            t = np.where(t >= 0.0, t, np.inf)
+            np.minimum(best, t.min(axis=1), out=best)
+            inside = c <= 0.0
+            if inside.any():  # a ray starting inside a circle hits it at once
+                best[inside.any(axis=1)] = 0.0
     return best
 
 
@@ -106,8 +108,7 @@ class Lidar:
     ) -> np.ndarray:
         """Ranges (N, num_rays), with range noise, clipped to [0, range]."""
         theta = headings[:, None] + self.angles[None, :]
-        dirs = np.stack((np.cos(theta), np.sin(theta)), axis=-1)
-        ranges = cast_rays(positions, dirs, self.cfg.range, segments, circles,
+        ranges = cast_rays(positions, theta, self.cfg.range, segments, circles,
                            segment_owner, circle_owner)
         if self.cfg.noise_std > 0.0:
             hit = ranges < self.cfg.range
@@ -135,6 +136,10 @@ class PeerLink:
         self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
         self.extents = extents
         self.is_box = is_box
+        # Default link (every step, no delay, loss or noise): messages are the current states, so
+        # the message matrices and the pending queue are skipped.
+        self.ideal = (self.period == 0.0 and cfg.latency_s == 0.0 and cfg.dropout == 0.0
+                      and cfg.noise_std == 0.0)
         self.reset()
 
     def reset(self) -> None:
@@ -156,6 +161,9 @@ class PeerLink:
         """Send (when due) and deliver (when their latency has passed) messages at `time`."""
         cfg = self.cfg
         n = self.n
+        if self.ideal:
+            self._now = (time, pos, vel, acc, active)
+            return
         if self.period == 0.0 or time - self.last_send >= self.period - 1e-9:
             self.last_send = time
             state = np.concatenate((pos, vel, acc, np.full((n, 1), time)), axis=1)
@@ -184,6 +192,13 @@ class PeerLink:
         """(N, max_peers, len(PEER_FIELDS)) rows: each receiver's nearest heard peers first."""
         n, k = self.n, self.cfg.max_peers
         out = np.zeros((n, k, len(PEER_FIELDS)))
+        if self.ideal:
+            t_sent, p, v, a, active = self._now
+            have = active[None, :] & active[:, None]
+            np.fill_diagonal(have, False)
+            msg = np.concatenate((p, v, a, np.full((n, 1), t_sent)), axis=1)
+            self.msg = np.broadcast_to(msg[None], (n, n, 7))
+            self.have = have
         if not self.have.any():
             return out
         d = np.hypot(self.msg[..., 0] - pos[:, None, 0], self.msg[..., 1] - pos[:, None, 1])

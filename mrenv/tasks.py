@@ -49,15 +49,19 @@ class TaskTracker:
         tgt = self.target()
         return np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
 
-    def update(self, pos: np.ndarray, time: float, active: np.ndarray) -> np.ndarray:
-        """Advance past every waypoint reached at `time`; returns the count reached per robot."""
+    def update(self, pos: np.ndarray, time: float, active: np.ndarray,
+               dist: np.ndarray | None = None) -> np.ndarray:
+        """Advance past every waypoint reached at `time`; returns the count reached per robot.
+
+        `dist` may pass in `distance(pos)` when the caller has it already.
+        """
         reached = np.zeros(len(pos), dtype=np.int64)
         rows = np.arange(len(pos))
-        for _ in range(self.points.shape[1]):
+        for k in range(self.points.shape[1]):
             live = active & ~self.done
             if not live.any():
                 break
-            d = self.distance(pos)
+            d = dist if (k == 0 and dist is not None) else self.distance(pos)
             last = self.index == self.count - 1
             tol = np.where(last, self.tol_goal, self.tol_wp)
             hit = live & (d <= tol)

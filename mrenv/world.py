@@ -27,7 +27,6 @@ _STATE_FIELDS = (
     pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
     | pb.BodyFields.ANGULAR_VELOCITY
 )
-_VEL_FIELDS = pb.BodyFields.VELOCITY | pb.BodyFields.ANGULAR_VELOCITY
 
 
 @dataclass(frozen=True)
@@ -106,9 +105,12 @@ class World:
             self._shape_owner[shape] = i
         self._n = len(self.bodies)
         self._buf = pb.Buffer()
-        self._set_arr = np.zeros((self._n, 3))
-        self._set_buf = pb.Buffer()
-        self._set_buf.set_float_buf(self._set_arr.reshape(-1))
+        self._mass = np.array([s.mass for s in self.specs])
+        self._force_arr = np.zeros((self._n, 2))
+        self._force_buf = pb.Buffer()
+        self._force_buf.set_float_buf(self._force_arr.reshape(-1))
+        self._dd_bodies = [(i, b) for i, (b, s) in enumerate(zip(self.bodies, self.specs))
+                           if s.model == "diff_drive"]
         state = self.read_state()
         expected = np.array([[b.position.x, b.position.y] for b in self.bodies])
         if not np.allclose(state[:, 1:3], expected):  # pragma: no cover - guards a pymunk change
@@ -139,14 +141,25 @@ class World:
         flat = np.frombuffer(self._buf.float_buf(), dtype=np.float64)
         return flat[: self._n * 6].reshape(self._n, 6).copy()
 
-    def step(self, velocities: np.ndarray, omegas: np.ndarray) -> None:
-        """Set every robot's velocity (N,2) and angular velocity (N,), then advance one substep."""
-        arr = self._set_arr
-        arr[:, 0:2] = velocities
-        arr[:, 2] = omegas
-        arr[self._removed] = 0.0
-        pb.set_space_bodies(self.space, _VEL_FIELDS, self._set_buf)
-        self.space.step(self.substep)
+    def step(self, accel: np.ndarray, dd_vel: np.ndarray, dd_omega: np.ndarray) -> None:
+        """Advance one control step of `len(dd_vel)` substeps.
+
+        accel (N, 2) is applied as a force m a to every body through every substep (zero rows for
+        diff-drive and removed robots); the diff-drive bodies, in order, get velocity dd_vel[k]
+        and yaw rate dd_omega[k] at the start of substep k.
+        """
+        forces = self._force_arr
+        forces[:] = accel * self._mass[:, None]
+        forces[self._removed] = 0.0
+        dd = self._dd_bodies
+        for k in range(len(dd_vel)):
+            pb.set_space_bodies(self.space, pb.BodyFields.FORCE, self._force_buf)
+            for j, (i, body) in enumerate(dd):
+                if self._removed[i]:
+                    continue
+                body.velocity = (float(dd_vel[k, j, 0]), float(dd_vel[k, j, 1]))
+                body.angular_velocity = float(dd_omega[k, j])
+            self.space.step(self.substep)
 
     def remove_robot(self, i: int) -> None:
         """Take robot i out of the episode: its shape leaves the space, its body stays parked."""
@@ -154,6 +167,8 @@ class World:
             return
         self._removed[i] = True
         self.space.remove(self.robot_shapes[i])
+        self.bodies[i].velocity = (0.0, 0.0)
+        self.bodies[i].angular_velocity = 0.0
 
     @property
     def removed(self) -> np.ndarray:
@@ -162,16 +177,16 @@ class World:
     # --- pickling: pymunk buffers and cffi handles are rebuilt ---------------------------------
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for key in ("_buf", "_set_buf"):
+        for key in ("_buf", "_force_buf"):
             state.pop(key, None)
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
-        if "_set_arr" in state:
+        if "_force_arr" in state:
             self._buf = pb.Buffer()
-            self._set_buf = pb.Buffer()
-            self._set_buf.set_float_buf(self._set_arr.reshape(-1))
+            self._force_buf = pb.Buffer()
+            self._force_buf.set_float_buf(self._force_arr.reshape(-1))
 
     # --- reference queries (tests compare the numpy lidar against these) ----------------------
     def segment_query_first(self, robot: int, start: Sequence[float], end: Sequence[float]):
