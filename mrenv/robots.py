@@ -5,8 +5,9 @@ body has after the last step, so contact impulses computed by pymunk carry over.
 
 - Holonomic (a multirotor at fixed altitude): action a in [-1, 1]^2 is an acceleration
   `a * max_accel`, its norm clipped to `max_accel`, applied as a force m a through every substep
-  (pymunk integrates semi-implicit Euler: v <- v + a h, p <- p + v h), shortened so that the
-  speed at the end of the step stays within `max_speed`; heading stays fixed.
+  (Chipmunk moves positions before it updates velocities: p <- p + v h, then v <- v + a h, so
+  from rest p = a h^2 K (K - 1) / 2 after K substeps), shortened so that the speed at the end of
+  the step stays within `max_speed`; heading stays fixed.
 - Differential drive (a ground robot): action (v, omega) in [-1, 1]^2 is a command
   `(v * max_speed, omega * max_omega)`; the forward speed and yaw rate move toward it at most
   `max_accel * h` and `max_alpha * h` per substep. The wheels allow no sideways slip, so the body

@@ -136,10 +136,10 @@ class PeerLink:
         self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
         self.extents = extents
         self.is_box = is_box
-        # Default link (every step, no delay, loss or noise): messages are the current states, so
-        # the message matrices and the pending queue are skipped.
+        # Default link (every step, unlimited range, no delay, loss or noise): messages are the
+        # current states, so the message matrices and the pending queue are skipped.
         self.ideal = (self.period == 0.0 and cfg.latency_s == 0.0 and cfg.dropout == 0.0
-                      and cfg.noise_std == 0.0)
+                      and cfg.noise_std == 0.0 and not math.isfinite(cfg.comm_range))
         self.reset()
 
     def reset(self) -> None:

@@ -74,14 +74,15 @@ class Doorway(Scenario):
         order = np.argsort(np.hypot(starts[:, 0], starts[:, 1]), kind="stable")
         waypoints: list[np.ndarray] = [np.zeros((0, 3))] * n
         d = rmax + 0.3
-        for rank, i in enumerate(order):
+        door_free = -np.inf  # when the previous robot is scheduled in front of the door
+        for i in order:
             side = np.sign(starts[i, 0])
             v = o.speed_fraction * specs[i].max_speed
             front, back = np.array([side * d, 0.0]), np.array([-side * d, 0.0])
             path = np.array([starts[i], front, back, goals[i]])
             t_front = np.hypot(*(front - starts[i])) / v
-            t0 = max(0.0, rank * o.headway - t_front)
-            waypoints[i] = timed_path(path, t0, v)
+            door_free = max(t_front, door_free + o.headway)
+            waypoints[i] = timed_path(path, door_free - t_front, v)
         walls = np.vstack((
             box_walls(-W, W, -H, H),
             [[0.0, -H, 0.0, -0.5 * gap], [0.0, 0.5 * gap, 0.0, H]],

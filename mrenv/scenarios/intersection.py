@@ -28,6 +28,17 @@ def _right_of(u: np.ndarray) -> np.ndarray:
     return np.array([u[1], -u[0]])
 
 
+def _assignable(pending: np.ndarray, free: np.ndarray, choices: list[int]) -> bool:
+    """Whether `pending[a]` robots per arm can still get goals among `free[d]` slots per arm,
+    each on an arm a + c (c in `choices`): Hall's condition over every set of source arms."""
+    for mask in range(1, 16):
+        arms = [a for a in range(4) if mask >> a & 1]
+        reach = {(a + c) % 4 for a in arms for c in choices}
+        if pending[arms].sum() > free[list(reach)].sum():
+            return False
+    return True
+
+
 def intersection_walls(half_width: float, arm_length: float) -> np.ndarray:
     """12 segments: two sides per arm from the junction corner outward, and an end cap per arm."""
     w, e = half_width, half_width + arm_length
@@ -97,6 +108,9 @@ class Intersection(Scenario):
         picks = rng.choice(capacity, size=n, replace=False)
         arm_of, slot_of = picks // len(local), picks % len(local)
         free_goals = [list(rng.permutation(len(local))) for _ in range(4)]
+        choices = {"straight": [2], "turns": [1, 3], "any": [1, 2, 3]}[o.routes]
+        # destinations are drawn so that the robots still to come can always be served
+        pending = np.bincount(arm_of, minlength=4)
 
         starts = np.zeros((n, 2))
         headings = np.zeros(n)
@@ -108,8 +122,16 @@ class Intersection(Scenario):
             s, lat = local[slot_of[i]]
             starts[i] = s * u + lat * n_in
             headings[i] = math.atan2(-u[1], -u[0])
-            choices = {"straight": [2], "turns": [1, 3], "any": [1, 2, 3]}[o.routes]
-            options = [c for c in choices if free_goals[(a + c) % 4]]
+            pending[a] -= 1
+            free = np.array([len(g) for g in free_goals])
+            options = []
+            for c in choices:
+                d = (a + c) % 4
+                if free[d]:
+                    free[d] -= 1
+                    if _assignable(pending, free, choices):
+                        options.append(c)
+                    free[d] += 1
             if not options:
                 raise too_many(self.name, n, capacity, "no free goal slot on any allowed arm")
             dest = (a + int(rng.choice(options))) % 4

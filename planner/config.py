@@ -1,0 +1,138 @@
+"""PlannerConfig: every setting of the QP planner, with the paper's numbers as a preset."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+from mrenv.config import from_dict
+from mrenv.errors import ConfigError
+
+_CHOICES = {
+    "basis": ("polynomial", "bezier"),
+    "prediction": ("constant_acceleration", "constant_velocity", "paper"),
+    "region_mode": ("supporting", "buffered"),
+    "limit_norm": ("box", "octagon"),
+    "waypoint_mode": ("equality", "soft"),
+    "backend": ("proxsuite", "daqp"),
+}
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of `QPPlanner`. Times in s, distances in m.
+
+    Trajectory: one polynomial of degree 2n-1 per axis over `horizon` (eq. 10-11), or with
+    `basis='bezier'` `bezier_segments` Bezier pieces whose control points carry the safety
+    constraints (safe between samples, the paper's future work). Samples every `tau` for the peer
+    prediction, the safe regions (eq. 20) and the derivative limits (eq. 21).
+
+    Costs (eq. 12-18): `q_nm1` and `q_n` weigh the integrated squared (n-1)th and nth derivatives;
+    `q_final` the terminal position toward the target waypoint (`q_final_vel` the terminal
+    velocity when the target is the goal); `q_obs`, `k_p` and `obstacle_threshold` the obstacle
+    potential. `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
+    'soft' penalises them with `q_waypoint` instead.
+
+    Fallback ladder when the QP fails: follow the previous plan for at most `hold_time`, then
+    re-solve with the derivative limits relaxed by `relax_factor` (the paper's two steps), then
+    brake (ours).
+    """
+
+    n: int = 3
+    horizon: float = 3.0
+    tau: float = 0.1
+    basis: str = "polynomial"
+    bezier_segments: int = 3
+    q_nm1: float = 1.0
+    q_n: float = 0.1
+    q_final: float = 20.0
+    q_final_vel: float = 5.0
+    q_obs: float = 20.0
+    k_p: float = 4.0
+    obstacle_threshold: float = 0.75
+    q_waypoint: float = 50.0
+    waypoint_mode: str = "equality"
+    prediction: str = "constant_acceleration"
+    region_mode: str = "supporting"
+    region_reach: float = 8.0
+    safety_margin: float = 0.05
+    obstacle_hyperplanes: bool = False
+    limit_norm: str = "box"
+    max_circles: int = 12
+    split_jump: float = 0.3
+    max_cluster_length: float = 0.0
+    backend: str = "proxsuite"
+    hold_time: float = 0.4
+    relax_factor: float = 1.5
+    kp: float = 6.0
+    kd: float = 4.0
+    dd_lookahead: float = 0.1
+
+    def __post_init__(self) -> None:
+        for key, allowed in _CHOICES.items():
+            value = getattr(self, key)
+            if value not in allowed:
+                raise ConfigError(f"PlannerConfig.{key} = {value!r}; allowed: {list(allowed)}")
+        if not (isinstance(self.n, int) and self.n >= 2):
+            raise ConfigError(f"PlannerConfig.n = {self.n!r}; allowed: an int >= 2 "
+                              "(degree 2n-1 >= 3 to pin position, velocity and acceleration)")
+        for key in ("horizon", "tau", "k_p", "relax_factor", "region_reach", "dd_lookahead"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number > 0")
+        if self.tau > self.horizon:
+            raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
+        for key in ("q_nm1", "q_n", "q_final", "q_final_vel", "q_obs", "q_waypoint",
+                    "obstacle_threshold", "safety_margin", "hold_time", "kp", "kd",
+                    "split_jump", "max_cluster_length"):
+            v = getattr(self, key)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number >= 0")
+        if not (isinstance(self.max_circles, int) and self.max_circles >= 0):
+            raise ConfigError(f"PlannerConfig.max_circles = {self.max_circles!r}; "
+                              "allowed: an int >= 0")
+        if not (isinstance(self.bezier_segments, int) and self.bezier_segments >= 1):
+            raise ConfigError("PlannerConfig.bezier_segments must be an int >= 1")
+
+    @property
+    def degree(self) -> int:
+        return 2 * self.n - 1
+
+    @property
+    def num_samples(self) -> int:
+        return int(round(self.horizon / self.tau))
+
+    @classmethod
+    def paper(cls) -> PlannerConfig:
+        """The paper's method and numbers: t_h = 3 s, tau = 0.1 s, obstacle threshold 0.75 m,
+        degree 2n-1 polynomial, supporting hyperplanes, per-axis derivative limits, waypoints as
+        equalities, obstacles as a soft cost only, one cluster = one circle (no splitting beyond
+        the no-return gaps), fallback: previous solution then relaxed limits.
+
+        The forward model is constant-acceleration kinematics p + v t + a t^2 / 2: the paper
+        prints a t^2 (eq. 2), which doubles the acceleration's effect; `prediction='paper'`
+        reproduces it as printed.
+        """
+        return cls(split_jump=1e9, max_cluster_length=0.0)
+
+    @classmethod
+    def best(cls) -> PlannerConfig:
+        """Our options beyond the paper: reciprocal (buffered) regions, lidar clusters split at
+        range jumps and into short pieces, obstacles also as hyperplane constraints, the
+        octagon speed limit (a true norm bound) and soft waypoints."""
+        return cls(region_mode="buffered", split_jump=0.3, max_cluster_length=0.6,
+                   obstacle_hyperplanes=True, limit_norm="octagon", waypoint_mode="soft")
+
+    def replace(self, **changes: Any) -> PlannerConfig:
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> PlannerConfig:
+        return from_dict(cls, data)
+
+    @staticmethod
+    def keys() -> list[str]:
+        return [f.name for f in fields(PlannerConfig)]

@@ -1,0 +1,337 @@
+"""QPPlanner: the paper's decentralized planner as a Policy that sees one robot's observation.
+
+One `act` = one planning cycle (25 Hz by default):
+
+1. decode the observation with the env's `ObservationLayout` (own state, waypoints, lidar, peers);
+2. forward-simulate each received peer over the horizon (eq. 2), inflate sizes (section V-B) and
+   build one polytope per sample time from separating hyperplanes (section V-C, Algorithm 1);
+3. turn the lidar scan into obstacle circles (section IV, eq. 1);
+4. assemble the QP (eq. 22): derivative cost (eq. 12-13), terminal cost (eq. 14-15), obstacle
+   cost quadratised around the previous plan (eq. 16-18); initial state, waypoints (eq. 19), safe
+   regions (eq. 20), derivative limits (eq. 21);
+5. solve (proxsuite, warm started; or daqp), check the result, fall back when it fails;
+6. track the plan: PD + feed-forward (holonomic) or the offset-point law (differential drive).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mrenv.observation import ObservationLayout
+from planner import constraints as K
+from planner import costs
+from planner.bezier import PiecewiseBezier
+from planner.config import PlannerConfig
+from planner.perception import scan_to_circles
+from planner.polynomial import PolynomialBasis
+from planner.prediction import peer_radius, predict_peers
+from planner.qp import QPResult, QPStatus, make_backend
+from planner.safe_region import safe_polytopes
+from planner.tracking import brake_action, diff_drive_action, holonomic_action
+
+FALLBACKS = ("none", "previous", "relaxed", "brake")
+
+
+@dataclass
+class PlanStats:
+    """Numbers of one planning cycle."""
+
+    status: str = "none"
+    fallback: str = "none"
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    total_time_s: float = 0.0
+    primal_residual: float = math.inf
+    num_peers: int = 0
+    num_circles: int = 0
+
+
+@dataclass
+class Plan:
+    """The last plan, for drawing and analysis (world frame, times from `t0`)."""
+
+    t0: float
+    coeffs: np.ndarray
+    times: np.ndarray
+    positions: np.ndarray
+    polytopes: tuple[np.ndarray, np.ndarray]  # A (S, F, 2), b (S, F)
+    circles: np.ndarray  # (M, 3)
+    stats: PlanStats = field(default_factory=PlanStats)
+
+
+def halfplanes_polygon(A: np.ndarray, b: np.ndarray, center: np.ndarray,
+                       reach: float) -> np.ndarray:
+    """Vertices of {x : A x <= b} clipped to a square of half-size `reach` (Sutherland-Hodgman)."""
+    poly = center + reach * np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])
+    for a, bb in zip(A, b):
+        if not np.isfinite(bb) or not a.any():
+            continue
+        val = poly @ a - bb
+        out = []
+        for i in range(len(poly)):
+            p, q = poly[i], poly[(i + 1) % len(poly)]
+            vp, vq = val[i], val[(i + 1) % len(poly)]
+            if vp <= 0:
+                out.append(p)
+            if (vp <= 0) != (vq <= 0):
+                out.append(p + (q - p) * (vp / (vp - vq)))
+        if not out:
+            return np.zeros((0, 2))
+        poly = np.array(out)
+    return poly
+
+
+class QPPlanner:
+    """The decentralized QP planner of the paper for one robot (a `mrenv.Policy`).
+
+    `QPPlanner(agent, layout, config=PlannerConfig.paper(), dt=0.04)`: `layout` is the env's
+    `ObservationLayout`; `dt` the control period (for tracking and the time shift between plans).
+    After each `act`, `last_plan` holds the sampled trajectory, the safe polytope of every sample
+    time, the obstacle circles and `PlanStats` (solve time, QP status, iterations, fallback).
+    """
+
+    def __init__(self, agent: str, layout: ObservationLayout,
+                 config: PlannerConfig | None = None, dt: float = 0.04) -> None:
+        self.agent = agent
+        self.layout = layout
+        self.cfg = cfg = config or PlannerConfig.paper()
+        self.dt = float(dt)
+        if cfg.basis == "bezier":
+            self.basis: Any = PiecewiseBezier(cfg.bezier_segments, cfg.degree, cfg.horizon)
+        else:
+            self.basis = PolynomialBasis(cfg.degree, cfg.horizon)
+        self.ts = cfg.tau * np.arange(1, cfg.num_samples + 1)
+        self.nv = 2 * self.basis.m
+        self.ray_angles = np.asarray(layout.ray_angles)
+        self.lidar_range = float(layout.lidar_range)
+        self.faces = layout.max_peers + (cfg.max_circles if cfg.obstacle_hyperplanes else 0) + 4
+        H_der, _ = costs.derivative_cost(self.basis, cfg.q_nm1, cfg.q_n, cfg.n)
+        self._H_der = np.asarray(H_der)
+        if cfg.basis == "bezier":
+            cont = self.basis.continuity()
+            self._eq_extra = cont
+        else:
+            self._eq_extra = K.empty_block(self.basis)
+        self._limit_rows = K.derivative_limits(self.basis, self.ts, 1.0, 1.0, cfg.limit_norm)[0]
+        n_wp = 2 * layout.num_waypoints if cfg.waypoint_mode == "equality" else 0
+        self._n_rows = n_wp + self.ts.size * self.faces + self._limit_rows.shape[0]
+        self._n_eq = 6 + self._eq_extra[0].shape[0]
+        self.backend = make_backend(cfg.backend, self.nv, self._n_rows, self._n_eq)
+        self.last_plan: Plan | None = None
+        self._prev_ok: tuple[float, np.ndarray] | None = None  # time and coeffs of last solve
+
+    # --- Policy protocol ----------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        self.last_plan = None
+        self._prev_ok = None
+        self.backend.reset()
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        t_start = time.perf_counter()
+        cfg = self.cfg
+        o = self.layout.unpack(np.asarray(observation, dtype=np.float64))
+        now = float(o["time"][0])
+        p, v = o["position"], o["velocity"]
+        heading = math.atan2(o["heading"][1], o["heading"][0])
+        is_dd = bool(o["limits"][0] > 0.5)
+        vmax, amax, wmax = (float(x) for x in o["limits"][1:4])
+        r_ego = float(o["body"][3]) + cfg.safety_margin
+        a = self._clip(o["acceleration"], amax)
+        v0 = self._clip(v, vmax)
+
+        # previous plan re-expressed from now (warm start, obstacle linearisation, fallback)
+        prev = None
+        if self._prev_ok is not None:
+            prev = self.basis.shift(self._prev_ok[1], now - self._prev_ok[0])
+        ref = self.basis.evaluate(prev, self.ts) if prev is not None else np.tile(p, (len(self.ts), 1))
+
+        # peers: prediction (eq. 2) and sizes (section V-B)
+        peers = o["peers"]
+        present = peers[:, 0] > 0.5
+        radii = peer_radius(peers[:, 7], peers[:, 8], peers[:, 9] > 0.5)
+        pred = predict_peers(peers[:, 1:3], peers[:, 3:5], peers[:, 5:7], peers[:, 10], self.ts,
+                             model=cfg.prediction)
+
+        # lidar -> obstacle circles (section IV)
+        centers, cradii = scan_to_circles(
+            o["lidar"], self.ray_angles, self.lidar_range, p, heading,
+            split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
+            peer_positions=peers[present, 1:3], peer_radii=radii[present],
+            max_circles=cfg.max_circles,
+        )
+        circles = np.column_stack((centers, cradii)) if len(cradii) else np.zeros((0, 3))
+
+        # safe polytopes (section V-C)
+        A, b = self._polytopes(p, ref, r_ego, pred, radii, present, circles)
+
+        H, g = self._costs(o, p, prev, circles, r_ego, now)
+        C, l, u = self._rows(o, A, b, vmax, amax, 1.0)
+        A_eq, b_eq = self._equalities(p, v0, a)
+
+        stats = PlanStats(num_peers=int(present.sum()), num_circles=len(cradii))
+        res = self.backend.solve(H, g, C, l, u, A_eq, b_eq)
+        coeffs = self._accept(res, stats)
+        if coeffs is None:
+            coeffs = self._fallback(prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq)
+        if coeffs is not None and stats.fallback in ("none", "relaxed"):
+            self._prev_ok = (now, coeffs)
+        if coeffs is not None:
+            action = self._track(coeffs, p, v, heading, is_dd, vmax, amax, wmax)
+        else:
+            action = brake_action(v, amax, self.dt, is_dd)
+        positions = (self.basis.evaluate(coeffs, np.concatenate(([0.0], self.ts)))
+                     if coeffs is not None else p[None, :].copy())
+        stats.total_time_s = time.perf_counter() - t_start
+        self.last_plan = Plan(t0=now, coeffs=coeffs if coeffs is not None else np.zeros(self.nv),
+                              times=np.concatenate(([0.0], self.ts)), positions=positions,
+                              polytopes=(A, b), circles=circles, stats=stats)
+        if not np.isfinite(action).all():  # never hand the env a NaN
+            action = brake_action(v, amax, self.dt, is_dd)
+        return action
+
+    # --- QP assembly --------------------------------------------------------------------------
+    @staticmethod
+    def _clip(x: np.ndarray, limit: float) -> np.ndarray:
+        norm = math.hypot(x[0], x[1])
+        return x * (limit / norm) if norm > limit else x.copy()
+
+    def _polytopes(self, p, ref, r_ego, pred, radii, present, circles):
+        cfg = self.cfg
+        obs_c = circles if cfg.obstacle_hyperplanes else np.zeros((0, 3))
+        return safe_polytopes(
+            ego_ref=ref, ego_radius=r_ego, peer_centers=pred, peer_radii=radii,
+            peer_mask=present, mode=cfg.region_mode, obstacle_circles=obs_c,
+            max_obstacles=cfg.max_circles if cfg.obstacle_hyperplanes else 0,
+            reach=cfg.region_reach, current=p,
+        )
+
+    def _target(self, o) -> tuple[np.ndarray, bool, list[tuple[np.ndarray, float]]]:
+        """Terminal target, whether it is the goal, and the waypoints inside the horizon."""
+        wps = o["waypoints"]
+        valid = wps[:, 3] > 0.5
+        T = self.cfg.horizon
+        inside = [(w[0:2], float(w[2])) for w in wps[valid] if 0.0 < w[2] <= T]
+        beyond = [w for w in wps[valid] if w[2] > T]
+        if beyond:
+            tgt = beyond[0][0:2]
+        else:
+            tgt = wps[valid][-1][0:2] if valid.any() else o["position"]
+        last_valid = int(np.flatnonzero(valid)[-1]) if valid.any() else -1
+        is_goal = not beyond and (last_valid == len(valid) - 1 or not valid[-1])
+        return np.asarray(tgt, dtype=np.float64), is_goal, inside
+
+    def _costs(self, o, p, prev, circles, r_ego, now):
+        cfg = self.cfg
+        tgt, is_goal, inside = self._target(o)
+        terms = [(self._H_der, np.zeros(self.nv)),
+                 costs.terminal_cost(self.basis, tgt, cfg.q_final,
+                                     cfg.q_final_vel if is_goal else 0.0)]
+        if cfg.waypoint_mode == "soft":
+            for xy, t in inside:
+                r = self.basis.rows2([t], 0)[0]  # (2, nv)
+                terms.append((2.0 * cfg.q_waypoint * r.T @ r, -2.0 * cfg.q_waypoint * r.T @ xy))
+        if len(circles) and cfg.q_obs > 0:
+            base = prev if prev is not None else self._hold(p)
+            terms.append(costs.obstacle_cost(self.basis, base, circles[:, :2],
+                                             circles[:, 2] + r_ego, self.ts, cfg.q_obs, cfg.k_p,
+                                             cfg.obstacle_threshold))
+        H, g = costs.stack_costs(*terms)
+        return H + 1e-9 * np.eye(self.nv), g
+
+    def _hold(self, p: np.ndarray) -> np.ndarray:
+        """Coefficients of the trajectory that stays at p."""
+        return np.linalg.lstsq(self.basis.rows2(self.ts, 0).reshape(-1, self.nv),
+                               np.tile(p, len(self.ts)), rcond=None)[0]
+
+    def _rows(self, o, A, b, vmax, amax, relax):
+        cfg = self.cfg
+        blocks = []
+        if cfg.waypoint_mode == "equality":
+            k = self.layout.num_waypoints
+            Cw = np.zeros((2 * k, self.nv))
+            lw = np.full(2 * k, -np.inf)
+            uw = np.full(2 * k, np.inf)
+            wps = o["waypoints"]
+            for i, w in enumerate(wps):
+                if w[3] > 0.5 and 0.0 < w[2] <= cfg.horizon:
+                    Cw[2 * i: 2 * i + 2] = self.basis.rows2([w[2]], 0)[0]
+                    lw[2 * i: 2 * i + 2] = w[0:2]
+                    uw[2 * i: 2 * i + 2] = w[0:2]
+            blocks.append((Cw, lw, uw))
+        blocks.append(K.safe_regions(self.basis, self.ts, A, b))
+        lim = self._limit_rows
+        nvrows = lim.shape[0] // 2
+        scale = np.concatenate((np.full(nvrows, vmax), np.full(lim.shape[0] - nvrows, amax)))
+        apothem = 1.0 if cfg.limit_norm == "box" else math.cos(math.pi / 8)
+        bound = scale * apothem * relax
+        blocks.append((lim, -bound, bound))
+        return K.stack_constraints(*blocks)
+
+    def _equalities(self, p, v0, a0):
+        C0, l0, _ = K.initial_state(self.basis, p, v0, a0)
+        Ce, le, _ = self._eq_extra
+        return np.vstack((C0, Ce)), np.concatenate((l0, le))
+
+    def _accept(self, res: QPResult, stats: PlanStats) -> np.ndarray | None:
+        stats.status = res.status.value
+        stats.iterations += res.iterations
+        stats.solve_time_s += res.solve_time_s
+        stats.primal_residual = res.primal_residual
+        if res.status is QPStatus.SOLVED and res.x is not None and np.isfinite(res.x).all():
+            return res.x
+        return None
+
+    def _fallback(self, prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq):
+        """The ladder: previous plan (bounded time), relaxed limits (paper), brake (ours)."""
+        cfg = self.cfg
+        if prev is not None and self._prev_ok is not None and \
+                now - self._prev_ok[0] <= cfg.hold_time + 1e-9:
+            stats.fallback = "previous"
+            return prev
+        C, l, u = self._rows(o, A, b, vmax, amax, cfg.relax_factor)
+        res = self.backend.solve(H, g, C, l, u, A_eq, b_eq)
+        x = self._accept(res, stats)
+        if x is not None:
+            stats.fallback = "relaxed"
+            return x
+        stats.fallback = "brake"
+        return None
+
+    # --- tracking -----------------------------------------------------------------------------
+    def _track(self, coeffs, p, v, heading, is_dd, vmax, amax, wmax) -> np.ndarray:
+        cfg = self.cfg
+        if is_dd:
+            t = cfg.dd_lookahead
+            p_ref = self.basis.evaluate(coeffs, [self.dt], 0)[0]
+            v_ref = self.basis.evaluate(coeffs, [self.dt], 1)[0]
+            del t
+            return diff_drive_action(p, heading, p_ref, v_ref, vmax, wmax, cfg.dd_lookahead,
+                                     cfg.kp / 3.0)
+        t = np.array([0.0, 0.5 * self.dt])
+        p_ref = self.basis.evaluate(coeffs, t[:1], 0)[0]
+        v_ref = self.basis.evaluate(coeffs, t[:1], 1)[0]
+        a_ref = self.basis.evaluate(coeffs, t[1:], 2)[0]
+        return holonomic_action(p, v, p_ref, v_ref, a_ref, amax, cfg.kp, cfg.kd)
+
+    # --- drawing ------------------------------------------------------------------------------
+    def overlay(self):
+        """An `mrenv.render.Overlay` of the last plan (trajectory, first safe polygon, circles)."""
+        from mrenv.render import Overlay
+
+        plan = self.last_plan
+        if plan is None:
+            return Overlay()
+        A, b = plan.polytopes
+        poly = halfplanes_polygon(A[0], b[0], plan.positions[0], self.cfg.region_reach / 2)
+        return Overlay(trajectory=plan.positions, polygons=(poly,) if len(poly) else (),
+                       circles=plan.circles, label=plan.stats.fallback)
+
+
+def make_policies(env: Any, config: PlannerConfig | None = None) -> dict[str, QPPlanner]:
+    """One QPPlanner per agent of `env` (a `mrenv.MultiRobotEnv`)."""
+    return {a: QPPlanner(a, env.layout, config, dt=env.config.dt) for a in env.possible_agents}

@@ -1,0 +1,66 @@
+"""Trajectory -> action: the low-level trackers between the plan and the env's action.
+
+- Holonomic: feed-forward acceleration of the plan plus PD on the position and velocity error,
+  a = a_ref + kp (p_ref - p) + kd (v_ref - v), normalised by max_accel.
+- Differential drive: the paper tracked with an MPC (2 s horizon at 10 Hz). We use the
+  point-offset feedback-linearising law instead: a point a distance `l` ahead of the axle moves
+  with p_l' = R(theta) [v, l omega], so commanding p_l' = v_ref(t + l/v) + kp (p_ref - p_l)
+  gives (v, omega) in closed form, exact for the kinematic unicycle, and the env's rate limits
+  do the rest. It needs no solver and runs in microseconds; see the planner README section.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def holonomic_action(
+    p: np.ndarray, v: np.ndarray, p_ref: np.ndarray, v_ref: np.ndarray, a_ref: np.ndarray,
+    max_accel: float, kp: float, kd: float,
+) -> np.ndarray:
+    """Normalised acceleration action in [-1, 1]^2 (norm <= 1)."""
+    a = a_ref + kp * (p_ref - p) + kd * (v_ref - v)
+    a = np.nan_to_num(a / max_accel, nan=0.0, posinf=0.0, neginf=0.0)
+    norm = math.hypot(a[0], a[1])
+    if norm > 1.0:
+        a = a / norm
+    return a.astype(np.float32)
+
+
+def diff_drive_action(
+    p: np.ndarray, heading: float, p_ref: np.ndarray, v_ref: np.ndarray,
+    max_speed: float, max_omega: float, lookahead: float, kp: float,
+) -> np.ndarray:
+    """Normalised (v, omega) action for a unicycle tracking (p_ref, v_ref) with offset point."""
+    c, s = math.cos(heading), math.sin(heading)
+    p_l = p + lookahead * np.array([c, s])
+    target_l = p_ref + lookahead * _unit_or_heading(v_ref, c, s)
+    u = v_ref + kp * (target_l - p_l)
+    v_cmd = c * u[0] + s * u[1]
+    w_cmd = (-s * u[0] + c * u[1]) / lookahead
+    v_cmd = float(np.clip(np.nan_to_num(v_cmd), -max_speed, max_speed))
+    w_cmd = float(np.clip(np.nan_to_num(w_cmd), -max_omega, max_omega))
+    return np.array([v_cmd / max_speed, w_cmd / max_omega], dtype=np.float32)
+
+
+def _unit_or_heading(v: np.ndarray, c: float, s: float) -> np.ndarray:
+    speed = math.hypot(v[0], v[1])
+    if speed < 1e-3:
+        return np.array([c, s])
+    return v / speed
+
+
+def brake_action(v: np.ndarray, max_accel: float, dt: float, is_diff_drive: bool) -> np.ndarray:
+    """The last-resort action: decelerate to rest along the current velocity (ours)."""
+    if is_diff_drive:
+        return np.zeros(2, dtype=np.float32)  # v command 0: the env's rate limit brakes
+    speed = math.hypot(v[0], v[1])
+    if speed < 1e-9:
+        return np.zeros(2, dtype=np.float32)
+    a = -v / max(dt, 1e-9)
+    norm = math.hypot(a[0], a[1])
+    if norm > max_accel:
+        a = a * (max_accel / norm)
+    return (a / max_accel).astype(np.float32)
