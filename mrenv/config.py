@@ -1,4 +1,4 @@
-"""Configuration: frozen dataclasses with validated values and `from_dict` that rejects unknown keys.
+"""Configuration: frozen dataclasses, validated, with `from_dict` rejecting unknown keys.
 
 Everything the environment can be told lives here. Nested sections (robot specs, lidar, link,
 rewards) are dataclasses of their own; `EnvConfig.from_dict` accepts plain dicts for them.

@@ -25,7 +25,7 @@ from mrenv.world import World
 
 @dataclass(frozen=True)
 class RobotState:
-    """Ground-truth state of one robot, for evaluation and drawing (never part of an observation)."""
+    """Ground truth of one robot, for evaluation and drawing (never part of an observation)."""
 
     position: np.ndarray
     velocity: np.ndarray
@@ -211,7 +211,9 @@ class MultiRobotEnv(ParallelEnv):
     # --- step ---------------------------------------------------------------------------------
     def _check_actions(self, actions: Mapping[str, Any]) -> np.ndarray:
         if not isinstance(actions, Mapping):
-            raise ActionError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+            raise ActionError(
+                f"actions must be a dict agent -> action, got {type(actions).__name__}"
+            )
         out = np.zeros((self.n, 2))
         for agent, act in actions.items():
             i = self.agent_index.get(agent)
@@ -394,7 +396,7 @@ class MultiRobotEnv(ParallelEnv):
         return out
 
     def waypoints(self, agent: str) -> np.ndarray:
-        """The full (W, 3) waypoint list x, y, t of an agent (the observation shows the next few)."""
+        """The full (W, 3) waypoints x, y, t of an agent (the observation shows the next few)."""
         i = self.agent_index[agent]
         return self.tasks.points[i, : self.tasks.count[i]].copy()
 

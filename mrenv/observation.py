@@ -2,20 +2,20 @@
 
 Every robot's observation is one flat `Box(float32)` vector in world-frame SI units:
 
-| field            | shape            | meaning                                                        |
-|------------------|------------------|----------------------------------------------------------------|
-| `time`           | (1,)             | episode time (s)                                               |
-| `position`       | (2,)             | own position (m)                                               |
-| `velocity`       | (2,)             | own velocity (m/s)                                             |
-| `acceleration`   | (2,)             | own acceleration over the last step (m/s^2)                    |
-| `heading`        | (2,)             | cos, sin of own heading                                        |
-| `omega`          | (1,)             | own yaw rate (rad/s)                                           |
-| `body`           | (4,)             | length, width, is_box, bounding radius (m)                     |
-| `limits`         | (4,)             | is_diff_drive, max_speed, max_accel, max_omega                 |
-| `waypoints`      | (K_w, 4)         | next waypoints: x, y, time left (s, negative when late), valid |
-| `lidar`          | (R,)             | ranges (m), `range` where nothing is hit                       |
-| `lidar_age`      | (1,)             | time since that scan was taken (s)                             |
-| `peers`          | (K, 11)          | nearest heard peers: see `mrenv.sensors.PEER_FIELDS`           |
+| field | shape | meaning |
+|---|---|---|
+| `time` | (1,) | episode time (s) |
+| `position` | (2,) | own position (m) |
+| `velocity` | (2,) | own velocity (m/s) |
+| `acceleration` | (2,) | own acceleration over the last step (m/s^2) |
+| `heading` | (2,) | cos, sin of own heading |
+| `omega` | (1,) | own yaw rate (rad/s) |
+| `body` | (4,) | length, width, is_box, bounding radius (m) |
+| `limits` | (4,) | is_diff_drive, max_speed, max_accel, max_omega |
+| `waypoints` | (K_w, 4) | next waypoints: x, y, time left (s, negative when late), valid |
+| `lidar` | (R,) | ranges (m), `range` where nothing is hit |
+| `lidar_age` | (1,) | time since that scan was taken (s) |
+| `peers` | (K, 11) | nearest heard peers: see `mrenv.sensors.PEER_FIELDS` |
 
 The layout also carries the static facts a consumer needs to decode it: ray angles relative to
 the heading and the lidar range.
@@ -93,7 +93,7 @@ class ObservationLayout:
                 for name, shape in self.fields}
 
     def pack(self, values: dict[str, np.ndarray], out: np.ndarray | None = None) -> np.ndarray:
-        """Inverse of `unpack`: every field must be given, with its shape (leading batch dims ok)."""
+        """Inverse of `unpack`: every field must be given with its shape (batch dims allowed)."""
         missing = sorted(set(self.names) - set(values))
         unknown = sorted(set(values) - set(self.names))
         if missing or unknown:
@@ -102,7 +102,7 @@ class ObservationLayout:
         lead = first.shape[:-1]
         if out is None:
             out = np.zeros((*lead, self.size), dtype=np.float32)
-        for name, shape in self.fields:
+        for name, _shape in self.fields:
             out[..., self.slices[name]] = np.asarray(values[name]).reshape(*lead, -1)
         return out
 

@@ -31,7 +31,7 @@ _STATE_FIELDS = (
 
 @dataclass(frozen=True)
 class Contact:
-    """A contact that began during a step: robot `a` touched robot `b` or (b = -1) the static world."""
+    """A contact that began in a step: robot `a` touched robot `b`, or the static world (b=-1)."""
 
     a: int
     b: int

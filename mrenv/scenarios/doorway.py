@@ -89,4 +89,5 @@ class Doorway(Scenario):
         ))
         headings = np.where(starts[:, 0] < 0, 0.0, np.pi)
         return ScenarioSpec(walls=walls, starts=starts, headings=headings,
-                            waypoints=tuple(waypoints), bounds=(-W - 0.3, W + 0.3, -H - 0.3, H + 0.3))
+                            waypoints=tuple(waypoints),
+                            bounds=(-W - 0.3, W + 0.3, -H - 0.3, H + 0.3))
