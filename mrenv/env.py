@@ -214,8 +214,18 @@ class MultiRobotEnv(ParallelEnv):
             raise ActionError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
+        idx = [self.agent_index.get(agent, -1) for agent in actions]
         out = np.zeros((self.n, 2))
-        for agent, act in actions.items():
+        if idx and min(idx) >= 0 and self.active[idx].all():
+            try:  # fast path: one conversion and one check for the whole team
+                stacked = np.array(list(actions.values()), dtype=np.float64)
+            except (TypeError, ValueError):
+                stacked = None
+            if (stacked is not None and stacked.shape == (len(idx), 2)
+                    and np.isfinite(stacked).all()):
+                out[idx] = stacked
+                return np.clip(out, -1.0, 1.0)
+        for agent, act in actions.items():  # slow path: find and name the bad entry
             i = self.agent_index.get(agent)
             if i is None:
                 raise ActionError(f"unknown agent {agent!r}; agents are {self.possible_agents}")

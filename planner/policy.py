@@ -211,19 +211,27 @@ class QPPlanner:
         )
 
     def _target(self, o) -> tuple[np.ndarray, bool, list[tuple[np.ndarray, float]]]:
-        """Terminal target, whether it is the goal, and the waypoints inside the horizon."""
+        """Terminal target, whether it is the goal, and the waypoints inside the horizon.
+
+        The target is the first waypoint stamped beyond the horizon (the goal once all are
+        inside). An overdue waypoint has not been reached yet (the env counts them in order):
+        it becomes the target itself and nothing later is pinned until it is reached.
+        """
         wps = o["waypoints"]
-        valid = wps[:, 3] > 0.5
+        valid = np.flatnonzero(wps[:, 3] > 0.5)
+        if len(valid) == 0:
+            return np.asarray(o["position"], dtype=np.float64), True, []
+        rows = wps[valid]
+        # the observation shows K_w rows; the goal is surely among them when some are invalid
+        goal_visible = len(valid) < len(wps)
         T = self.cfg.horizon
-        inside = [(w[0:2], float(w[2])) for w in wps[valid] if 0.0 < w[2] <= T]
-        beyond = [w for w in wps[valid] if w[2] > T]
-        if beyond:
-            tgt = beyond[0][0:2]
-        else:
-            tgt = wps[valid][-1][0:2] if valid.any() else o["position"]
-        last_valid = int(np.flatnonzero(valid)[-1]) if valid.any() else -1
-        is_goal = not beyond and (last_valid == len(valid) - 1 or not valid[-1])
-        return np.asarray(tgt, dtype=np.float64), is_goal, inside
+        if rows[0, 2] <= 0.0:
+            return rows[0, 0:2].astype(np.float64), goal_visible and len(rows) == 1, []
+        inside = [(w[0:2], float(w[2])) for w in rows if w[2] <= T]
+        beyond = rows[rows[:, 2] > T]
+        if len(beyond):
+            return beyond[0, 0:2].astype(np.float64), False, inside
+        return rows[-1, 0:2].astype(np.float64), goal_visible, inside
 
     def _costs(self, o, p, prev, circles, r_ego, now):
         cfg = self.cfg

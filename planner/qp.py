@@ -80,8 +80,11 @@ class _Checker:
         self.n, self.n_rows, self.n_eq = int(n), int(n_rows), int(n_eq)
         self.check_abs = float(check_abs)
         self.check_rel = float(check_rel)
-        self._Cx = np.empty(self.n_rows)
-        self._stat = np.empty(self.n)
+        self._R = np.empty(self.n_rows + self.n_eq)  # [Cx; Ax]
+        self._V = np.empty(self.n_rows + self.n_eq)  # row violations
+        self._tu = np.empty(self.n_rows)
+        self._tl = np.empty(self.n_rows)
+        self._G = np.empty((4, self.n))  # Hx, g, C^T z, A^T y
         self._empty_A = np.zeros((0, self.n))
         self._empty_b = np.zeros(0)
 
@@ -130,58 +133,76 @@ class _Checker:
             return True
         return bool(np.isnan(l).any() or np.isnan(u).any())
 
-    def residuals(self, H, g, C, l, u, A, b, x, z, y) -> tuple[float, float, float]:
-        """(primal, dual, objective) residuals of (x, z, y), all absolute."""
-        Cx = np.matmul(C, x, out=self._Cx)
-        with np.errstate(invalid="ignore"):
-            viol_u = np.max(Cx - u, initial=0.0)
-            viol_l = np.max(l - Cx, initial=0.0)
-        primal = max(viol_u, viol_l)
-        if self.n_eq:
-            primal = max(primal, float(np.max(np.abs(A @ x - b))))
-        Hx = H @ x
-        stat = np.add(Hx, g, out=self._stat)
-        if z is not None and self.n_rows:
-            # A multiplier on an infinite bound cannot be part of a KKT point: drop it, so that
-            # the stationarity residual shows it rather than hiding it.
-            zp = np.where(np.isfinite(u), np.maximum(z, 0.0), 0.0)
-            zm = np.where(np.isfinite(l), np.minimum(z, 0.0), 0.0)
-            zc = zp + zm
-            stat += C.T @ zc
-            with np.errstate(invalid="ignore"):
-                comp_u = np.max(np.where(zp > 0.0, zp * np.abs(u - Cx), 0.0), initial=0.0)
-                comp_l = np.max(np.where(zm < 0.0, -zm * np.abs(Cx - l), 0.0), initial=0.0)
-            comp = max(comp_u, comp_l)
-        else:
-            comp = 0.0
-        if y is not None and self.n_eq:
-            stat += A.T @ y
-        dual = max(float(np.max(np.abs(stat))), comp)
-        objective = float(0.5 * x @ Hx + g @ x)
-        return float(primal), dual, objective
+    def residuals(self, H, g, C, l, u, A, b, x, z, y) -> tuple[float, float, float, bool]:
+        """(primal, dual, objective, passes) for (x, z, y); residuals are absolute.
 
-    def passes(self, H, g, C, l, u, x, primal: float, dual: float) -> bool:
-        """Absolute + relative test, like OSQP/proxsuite, on the unscaled problem."""
-        if not (np.isfinite(primal) and np.isfinite(dual) and np.isfinite(x).all()):
-            return False
-        Cx = self._Cx
-        bound_scale = 0.0
-        if self.n_rows:
-            fin_u = np.abs(u[np.isfinite(u)])
-            fin_l = np.abs(l[np.isfinite(l)])
-            bound_scale = max(
-                float(np.max(np.abs(Cx))),
-                float(np.max(fin_u, initial=0.0)),
-                float(np.max(fin_l, initial=0.0)),
-            )
-        dual_scale = max(float(np.max(np.abs(self._stat - g))), float(np.max(np.abs(g))))
-        ok_p = primal <= self.check_abs + self.check_rel * bound_scale
-        ok_d = dual <= self.check_abs + self.check_rel * dual_scale
-        return ok_p and ok_d
+        primal = max(0, Cx - u, l - Cx, |Ax - b|); dual = max(stationarity, complementarity) with
+        stationarity ||Hx + g + C^T z + A^T y||_inf and complementarity the min-map residual
+        max_i min(z_i+, u_i - C_i x) and min(z_i-, C_i x - l_i): zero exactly when every
+        multiplier sits on an active bound (a multiplier on an infinite bound counts in full).
+        passes: primal <= abs + rel * max|Cx|, dual <= abs + rel * max(|Hx|, |g|, |C^T z|).
+        """
+        m = self.n_rows
+        R, V, G = self._R, self._V, self._G
+        np.matmul(C, x, out=R[:m])
+        np.matmul(A, x, out=R[m:])
+        Cx = R[:m]
+        t_u = np.subtract(Cx, u, out=self._tu)  # > 0: upper bound violated; -inf if disabled
+        t_l = np.subtract(l, Cx, out=self._tl)  # > 0: lower bound violated
+        np.maximum(t_u, t_l, out=V[:m])
+        np.subtract(R[m:], b, out=V[m:])
+        np.abs(V[m:], out=V[m:])
+        primal = max(0.0, float(V.max())) if V.size else 0.0
+        row_scale = float(np.abs(R).max()) if R.size else 0.0
+        # Stationarity terms stacked so that the sum and the scale are one call each.
+        np.matmul(H, x, out=G[0])
+        G[1] = g
+        if z is not None and m:
+            np.matmul(z, C, out=G[2])
+        else:
+            G[2] = 0.0
+        if y is not None and self.n_eq:
+            np.matmul(y, A, out=G[3])
+        else:
+            G[3] = 0.0
+        stat = G.sum(axis=0)
+        dual = float(np.abs(stat).max())
+        dual_scale = float(np.abs(G).max())
+        if z is not None and m:
+            # min-map complementarity: min(|z_i|, slack of the bound its sign points at).
+            slack = np.where(z >= 0.0, t_u, t_l)
+            np.negative(slack, out=slack)
+            np.maximum(slack, 0.0, out=slack)
+            comp = float(np.minimum(np.abs(z), slack, out=slack).max())
+            dual = max(dual, comp)
+        Hx = G[0]
+        objective = float(0.5 * (x @ Hx) + g @ x)
+        ok = (
+            primal <= self.check_abs + self.check_rel * row_scale
+            and dual <= self.check_abs + self.check_rel * dual_scale
+        )  # NaN compares False
+        return primal, dual, objective, bool(ok)
 
     @staticmethod
     def contradictory_rows(l, u) -> bool:
-        return bool(np.any(l > u))
+        """A row no x can satisfy on its own: l > u, l = +inf or u = -inf."""
+        return bool((l > u).any() or (l == np.inf).any() or (u == -np.inf).any())
+
+    def judge(self, t0: float, solver_status: QPStatus, iters: int, data, x, z, y) -> QPResult:
+        """Turn a solver's answer into a checked :class:`QPResult`."""
+        if solver_status in (QPStatus.INFEASIBLE, QPStatus.UNBOUNDED, QPStatus.NUMERICAL_ERROR):
+            return _fail(solver_status, t0, iters)
+        if x is None or not np.isfinite(x).all():
+            return _fail(QPStatus.NUMERICAL_ERROR, t0, iters)
+        H, g, C, l, u, A, b = data
+        primal, dual, obj, ok = self.residuals(H, g, C, l, u, A, b, x, z, y)
+        if ok:
+            status = QPStatus.SOLVED
+        elif solver_status is QPStatus.SOLVED:
+            status = QPStatus.INACCURATE
+        else:
+            status = solver_status
+        return QPResult(x, status, iters, time.perf_counter() - t0, primal, dual, obj, z, y)
 
 
 def _fail(status: QPStatus, t0: float, iterations: int = 0) -> QPResult:
@@ -192,20 +213,33 @@ def _fail(status: QPStatus, t0: float, iterations: int = 0) -> QPResult:
 class ProxsuiteBackend:
     """proxsuite ``proxqp.dense.QP``, built once with fixed sizes, updated and warm-started.
 
-    Settings measured on planner-shaped QPs (n = 16: degree-7 polynomial x 2 axes, 210
-    inequality rows = 30 samples x (3 hyperplanes + 2 two-sided velocity/acceleration rows),
-    12 equality rows; 2-core x86 machine, proxsuite 0.8.0), against daqp as the reference:
+    Defaults measured on planner-shaped QPs (n = 16: degree-7 polynomial x 2 axes; 210 rows =
+    30 samples x (3 hyperplanes + 4 velocity/acceleration rows); 12 equality rows; 3 x 150
+    receding-horizon steps; 2-core x86; daqp as the reference; proxsuite 0.8.0):
 
-    - ``DenseBackend.PrimalDualLDLT``: ``Automatic`` picks PrimalLDLT for rows >> variables,
-      which needed 1,500+ warm iterations (DESIGN.md).
-    - ``eps_abs = 1e-7, eps_rel = 0``: at 1e-5 / 1e-6 proxsuite stopped with rows violated by up
-      to ~1e-5 and objectives off by ~1e-5 relative; 1e-7 brought |x - x_daqp| to ~1e-7 for a
-      few more iterations (see the module docstring of the test file for the numbers).
-    - ``eps_primal_inf = eps_dual_inf = 1e-9``: the default 1e-4 reported some feasible
-      planner QPs infeasible (DESIGN.md); 1e-9 still certifies a genuinely infeasible QP.
-    - ``max_iter = 2000``; equalities as a dedicated ``A x = b`` block (``n_eq``) or as C rows
-      with l == u both work; the A block was faster for proxsuite (measured, see report).
-    - The residual check (``check_abs = 1e-6``, ``check_rel = 1e-7``) is what decides SOLVED.
+    - ``DenseBackend.PrimalDualLDLT``: Automatic picks PrimalLDLT here (1,500+ iterations warm).
+    - Every update resets the proximal penalties (``mu_in = 1e-2``, default ``mu_eq``, ``rho``)
+      and keeps x, y, z as the warm start. Without it 215 of 450 feasible QPs came back
+      PRIMAL_INFEASIBLE and one solve ran 2.7 million inner iterations (70 s); with it 450/450,
+      median 3 iterations.
+    - ``eps_abs = 1e-7`` (``eps_rel = 0``): primal residual <= 1e-7, objective within 2.5e-8
+      (relative) of daqp, row values (positions, velocities) within 1e-5, median 178 us.
+      At 1e-6 / 1e-5 row values were off by 2e-4 / 1e-3 for 10-20 % less time.
+    - ``eps_primal_inf = eps_dual_inf = 1e-7``: over 2,700 feasible QPs of 10 sequences (1,200
+      of them right after a genuinely infeasible one) none was called infeasible, and 300
+      infeasible ones were flagged in 0.6 ms median (1.5 ms max). The default 1e-4 called 5 of
+      450 feasible QPs infeasible, 1e-6 one of 150; 1e-9 never certified infeasibility before
+      the iteration cap (2-60 ms each).
+    - ``max_iter = 30`` outer and ``max_iter_in = 30`` inner iterations: proxsuite's
+      ``max_iter`` caps only the outer loop, each outer step may run ``max_iter_in`` (default
+      1500) inner ones. Feasible planner QPs needed at most 14 outer iterations.
+    - ``update_preconditioner = False``: True tripled the time (604 us median) for no gain.
+    - Equalities as a dedicated ``A x = b`` block (``n_eq``) took 178 us median against 245 us
+      as C rows with ``l == u``; both are accepted.
+    - ``retry_cold = False``: retrying a failed warm solve on a fresh workspace rescued no
+      feasible QP once the penalty reset was in, and tripled the cost of infeasible ones.
+    - The residual check (``check_abs = 1e-6``, ``check_rel = 1e-7``; see module docstring)
+      decides SOLVED; keep ``eps_abs`` below ``check_abs``.
     """
 
     name = "proxsuite"
@@ -218,13 +252,15 @@ class ProxsuiteBackend:
         *,
         eps_abs: float = 1e-7,
         eps_rel: float = 0.0,
-        eps_primal_inf: float = 1e-9,
-        eps_dual_inf: float = 1e-9,
-        max_iter: int = 2000,
+        eps_primal_inf: float = 1e-7,
+        eps_dual_inf: float = 1e-7,
+        max_iter: int = 30,
+        max_iter_in: int = 30,
+        mu_in: float = 1e-2,
+        retry_cold: bool = False,
         check_abs: float = 1e-6,
         check_rel: float = 1e-7,
         update_preconditioner: bool = False,
-        reset_after_failure: bool = True,
     ) -> None:
         from proxsuite import proxqp  # imported here: the daqp backend must not need it
 
@@ -232,26 +268,16 @@ class ProxsuiteBackend:
         self._check = _Checker(n, n_rows, n_eq, check_abs, check_rel)
         self.n, self.n_rows, self.n_eq = self._check.n, self._check.n_rows, self._check.n_eq
         self.update_preconditioner = bool(update_preconditioner)
-        self.reset_after_failure = bool(reset_after_failure)
-        dense = proxqp.dense
-        self._qp = dense.QP(
-            self.n,
-            self.n_eq,
-            self.n_rows,
-            False,
-            dense.HessianType.Dense,
-            dense.DenseBackend.PrimalDualLDLT,
-        )
-        s = self._qp.settings
-        s.eps_abs = float(eps_abs)
-        s.eps_rel = float(eps_rel)
-        s.eps_primal_inf = float(eps_primal_inf)
-        s.eps_dual_inf = float(eps_dual_inf)
-        s.max_iter = int(max_iter)
-        s.verbose = False
-        s.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        self._initialised = False
-        self._cold_next = False
+        self.mu_in = float(mu_in)
+        self.retry_cold = bool(retry_cold)
+        self._settings = {
+            "eps_abs": float(eps_abs),
+            "eps_rel": float(eps_rel),
+            "eps_primal_inf": float(eps_primal_inf),
+            "eps_dual_inf": float(eps_dual_inf),
+            "max_iter": int(max_iter),
+            "max_iter_in": int(max_iter_in),
+        }
         out = proxqp.QPSolverOutput
         self._status_map = {
             out.PROXQP_SOLVED: QPStatus.SOLVED,
@@ -260,42 +286,96 @@ class ProxsuiteBackend:
             out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: QPStatus.INFEASIBLE,
             out.PROXQP_DUAL_INFEASIBLE: QPStatus.UNBOUNDED,
         }
+        self._qp = self._new_qp()
+        self._initialised = False
+
+    def _new_qp(self):
+        dense = self._proxqp.dense
+        qp = dense.QP(
+            self.n,
+            self.n_eq,
+            self.n_rows,
+            False,
+            dense.HessianType.Dense,
+            # Automatic picks PrimalLDLT when rows >> variables: 1,500+ warm iterations.
+            dense.DenseBackend.PrimalDualLDLT,
+        )
+        s = qp.settings
+        for key, value in self._settings.items():
+            setattr(s, key, value)
+        s.verbose = False
+        s.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        return qp
 
     @property
     def settings(self):
-        """The underlying proxsuite settings object (for tuning experiments)."""
+        """The live proxsuite settings object (changes last until the next reset)."""
         return self._qp.settings
 
     def reset(self) -> None:
-        """Drop the warm start: the next solve starts cold (proxsuite NO_INITIAL_GUESS)."""
-        self._cold_next = True
+        """Drop the warm start: the next solve starts from a fresh proxsuite workspace."""
+        # Measured: NO_INITIAL_GUESS on a workspace that had just failed still failed on
+        # feasible QPs (~30 % after an infeasible one); a fresh object (12 us to build, plus
+        # ~600 us for init's preconditioner) did not. Only failures and reset() pay for it.
+        self._qp = self._new_qp()
+        self._initialised = False
 
     def solve(self, H, g, C=None, l=None, u=None, A=None, b=None) -> QPResult:
-        """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result."""
+        """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result.
+
+        A warm solve that fails the check is retried once on a fresh workspace
+        (``retry_cold``); after any failure the next call starts fresh as well.
+        """
         t0 = time.perf_counter()
         H, g, C, l, u, A, b = self._check.prepare(H, g, C, l, u, A, b)
         if self._check.bad_numbers(H, g, C, l, u, A, b):
             return _fail(QPStatus.NUMERICAL_ERROR, t0)
         if self._check.contradictory_rows(l, u):
             return _fail(QPStatus.INFEASIBLE, t0)
+        data = (H, g, C, l, u, A, b)
+        warm = self._initialised
+        result = self._attempt(data)
+        iters = result.iterations
+        if result.status is not QPStatus.SOLVED:
+            self.reset()  # a failed result is no place to warm-start from
+            if warm and self.retry_cold:
+                result = self._attempt(data)
+                iters += result.iterations
+                if result.status is not QPStatus.SOLVED:
+                    self.reset()
+        result.iterations = iters
+        result.solve_time_s = time.perf_counter() - t0
+        return result
+
+    def _attempt(self, data) -> QPResult:
+        H, g, C, l, u, A, b = data
         qp = self._qp
-        pq = self._proxqp
         Ae, be = (A, b) if self.n_eq else (None, None)
         Ci, li, ui = (C, l, u) if self.n_rows else (None, None, None)
+        t0 = time.perf_counter()
         try:
             if not self._initialised:
                 qp.init(H, g, Ae, be, Ci, li, ui)
                 self._initialised = True
             else:
-                qp.update(H, g, Ae, be, Ci, li, ui, update_preconditioner=self.update_preconditioner)
-            if self._cold_next:
-                qp.settings.initial_guess = pq.InitialGuess.NO_INITIAL_GUESS
-            try:
-                qp.solve()
-            finally:
-                if self._cold_next:
-                    qp.settings.initial_guess = pq.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-                    self._cold_next = False
+                s = qp.settings
+                # Reset the proximal penalties at every update, keep x, y, z: warm starts
+                # with the penalties the last solve ended on made proxsuite claim
+                # PRIMAL_INFEASIBLE on 215 of 450 feasible planner QPs; with the reset, 0.
+                qp.update(
+                    H,
+                    g,
+                    Ae,
+                    be,
+                    Ci,
+                    li,
+                    ui,
+                    update_preconditioner=self.update_preconditioner,
+                    rho=s.default_rho,
+                    mu_eq=s.default_mu_eq,
+                    mu_in=self.mu_in,
+                )
+            qp.solve()
             res = qp.results
             info = res.info
             iters = int(info.iter)
@@ -304,27 +384,8 @@ class ProxsuiteBackend:
             z = np.array(res.z, dtype=np.float64) if self.n_rows else None
             y = np.array(res.y, dtype=np.float64) if self.n_eq else None
         except Exception:  # noqa: BLE001 - a solver failure is a status, never an exception
-            self._initialised = False
-            self._cold_next = True
             return _fail(QPStatus.NUMERICAL_ERROR, t0)
-        return self._finish(t0, solver_status, iters, H, g, C, l, u, A, b, x, z, y)
-
-    def _finish(self, t0, solver_status, iters, H, g, C, l, u, A, b, x, z, y) -> QPResult:
-        if solver_status in (QPStatus.INFEASIBLE, QPStatus.UNBOUNDED, QPStatus.NUMERICAL_ERROR):
-            if self.reset_after_failure:
-                self._cold_next = True
-            return _fail(solver_status, t0, iters)
-        if not np.isfinite(x).all():
-            self._cold_next = True
-            return _fail(QPStatus.NUMERICAL_ERROR, t0, iters)
-        primal, dual, obj = self._check.residuals(H, g, C, l, u, A, b, x, z, y)
-        if self._check.passes(H, g, C, l, u, x, primal, dual):
-            status = QPStatus.SOLVED
-        else:
-            status = QPStatus.INACCURATE if solver_status is QPStatus.SOLVED else solver_status
-            if self.reset_after_failure:
-                self._cold_next = True
-        return QPResult(x, status, iters, time.perf_counter() - t0, primal, dual, obj, z, y)
+        return self._check.judge(t0, solver_status, iters, data, x, z, y)
 
 
 class DaqpBackend:
@@ -362,14 +423,12 @@ class DaqpBackend:
         iter_limit: int = 2000,
         check_abs: float = 1e-6,
         check_rel: float = 1e-7,
-        reset_after_failure: bool = True,
     ) -> None:
         import daqp
 
         self._daqp = daqp
         self._check = _Checker(n, n_rows, n_eq, check_abs, check_rel)
         self.n, self.n_rows, self.n_eq = self._check.n, self._check.n_rows, self._check.n_eq
-        self.reset_after_failure = bool(reset_after_failure)
         self._settings = {"primal_tol": float(primal_tol), "iter_limit": int(iter_limit)}
         m = self.n_rows + self.n_eq
         self._M = np.zeros((m, self.n))
@@ -430,23 +489,12 @@ class DaqpBackend:
             self._model = None
             return _fail(QPStatus.NUMERICAL_ERROR, t0)
         solver_status = self._EXIT.get(int(exitflag), QPStatus.NUMERICAL_ERROR)
-        if solver_status in (QPStatus.INFEASIBLE, QPStatus.UNBOUNDED, QPStatus.NUMERICAL_ERROR):
-            if self.reset_after_failure:
-                self._model = None
-            return _fail(solver_status, t0, iters)
-        if not np.isfinite(x).all():
-            self._model = None
-            return _fail(QPStatus.NUMERICAL_ERROR, t0, iters)
         z = lam[:m].copy() if m else None
         y = lam[m:].copy() if self.n_eq else None
-        primal, dual, obj = self._check.residuals(H, g, C, l, u, A, b, x, z, y)
-        if self._check.passes(H, g, C, l, u, x, primal, dual):
-            status = QPStatus.SOLVED
-        else:
-            status = QPStatus.INACCURATE if solver_status is QPStatus.SOLVED else solver_status
-            if self.reset_after_failure:
-                self._model = None
-        return QPResult(x, status, iters, time.perf_counter() - t0, primal, dual, obj, z, y)
+        result = self._check.judge(t0, solver_status, iters, (H, g, C, l, u, A, b), x, z, y)
+        if result.status is not QPStatus.SOLVED:
+            self._model = None  # start the next solve from a fresh working set
+        return result
 
 
 BACKENDS: dict[str, type] = {"proxsuite": ProxsuiteBackend, "daqp": DaqpBackend}

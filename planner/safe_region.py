@@ -1,0 +1,167 @@
+"""Safe convex regions from separating hyperplanes (paper section V-C, Algorithm 1, eq. 20).
+
+At every sample time ``t_k`` each predicted peer ``i`` (a disc of radius ``r_i`` centred at
+``c_i(t_k)``) gets one half-plane ``n^T x <= b`` on the ego's centre, with ``n`` the unit vector
+from the ego's reference point ``p_k`` (its previous plan at ``t_k``, or its current position
+held) toward the peer. The polytope ``{x : A_k x <= b_k}`` is where the ego's centre must be at
+``t_k`` (eq. 20). The ego radius ``r_e`` is subtracted from ``b`` (the Minkowski difference of
+the paper's "subtract the robot's dimensions from h").
+
+Modes (``mode=``):
+
+- ``'supporting'`` (the paper): the plane is tangent to the peer disc inflated by ``r_e``,
+  ``n^T x <= n^T c_i - r_i - r_e``. Each robot may claim all the space up to the other, so two
+  robots planning at the same time may both claim the same gap.
+- ``'buffered'`` (reciprocal, like buffered Voronoi cells): the free gap ``d - r_i - r_e``
+  between the discs along ``n`` is split in half, ``n^T x <= n^T (p_k + c_i) / 2 - (r_i +
+  r_e) / 2``. The peer, doing the same with the same two points, gets the parallel plane with
+  the opposite normal; the two planes leave a gap of ``r_i + r_e`` between them, so the two
+  regions, inflated by their radii, never overlap.
+
+Lidar obstacle circles ``(x, y, r)`` may get supporting planes too (an option beyond the paper,
+which used them only in the cost). Four optional faces box the plan within ``reach`` of the
+current position so the QP stays bounded.
+
+Overlap (after a contact, or a prediction error): if the reference point ``p_k`` (and, when
+given, the ``current`` position) already violates a plane, the plane is moved back to pass
+``feasibility_margin`` beyond it, so the QP is not made infeasible by construction and the
+ego may only move away from that peer. Such faces are flagged in :class:`SafeRegionInfo`.
+
+Unused faces (absent peers, missing circles) are rows of zeros with ``b = +inf`` so the QP
+keeps fixed sizes. Faces are ordered: peers ``0..K-1``, obstacles ``K..K+max_obstacles-1``,
+box (+x, -x, +y, -y).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["MODES", "SafeRegionInfo", "contains", "safe_polytopes"]
+
+MODES = ("supporting", "buffered")
+_BOX = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+_TINY = 1e-9
+
+
+@dataclass
+class SafeRegionInfo:
+    """Diagnostics of one :func:`safe_polytopes` call, per sample and face ``(S, F)``."""
+
+    relaxed: np.ndarray  # the plane was moved to keep the reference / current point inside
+    degenerate: np.ndarray  # peer centre on the reference point: normal from `current` or +x
+
+    @property
+    def any_relaxed(self) -> bool:
+        return bool(self.relaxed.any())
+
+
+def _planes(ref, centers, radii, ok, ego_radius, mode, cur, margin, anchor):
+    """Normals (S, J, 2), offsets (S, J), relaxed and degenerate flags for J discs.
+
+    A disc centred on the reference point takes its normal from ``anchor`` (the current
+    position) toward the disc, or +x if that is degenerate too.
+    """
+    diff = centers - ref[:, None, :]  # (S, J, 2)
+    d = np.hypot(diff[..., 0], diff[..., 1])
+    degenerate = ok & (d <= _TINY)
+    n = diff / np.maximum(d, _TINY)[..., None]
+    if degenerate.any():
+        alt = centers - anchor
+        da = np.hypot(alt[..., 0], alt[..., 1])
+        alt_n = np.where((da > _TINY)[..., None], alt / np.maximum(da, _TINY)[..., None], _BOX[0])
+        n = np.where(degenerate[..., None], alt_n, n)
+    r_sum = radii + ego_radius  # (S, J) or (J,)
+    n_c = np.einsum("sja,sja->sj", n, centers)
+    n_p = np.einsum("sja,sa->sj", n, ref)
+    if mode == "supporting":
+        off = n_c - r_sum
+    else:
+        off = 0.5 * (n_p + n_c) - 0.5 * r_sum
+    need = n_p + margin
+    if cur is not None:
+        need = np.maximum(need, n @ cur + margin)
+    relaxed = ok & (off < need)
+    off = np.where(relaxed, need, off)
+    n = np.where(ok[..., None], n, 0.0)
+    off = np.where(ok, off, np.inf)
+    return n, off, relaxed, degenerate
+
+
+def safe_polytopes(
+    ego_ref: np.ndarray,
+    ego_radius: float,
+    peer_centers: np.ndarray,
+    peer_radii: np.ndarray,
+    peer_mask: np.ndarray | None = None,
+    mode: str = "supporting",
+    obstacle_circles: np.ndarray | None = None,
+    max_obstacles: int = 0,
+    reach: float | None = 8.0,
+    current: np.ndarray | None = None,
+    feasibility_margin: float = 1e-3,
+    return_info: bool = False,
+):
+    """Polytopes ``A (S, F, 2)``, ``b (S, F)``, ``F = K + max_obstacles + (4 if reach)``.
+
+    ``ego_ref (S, 2)``: the ego's reference position at each sample (previous plan, or its
+    current position held); ``peer_centers (K, S, 2)`` predicted (eq. 2), ``peer_radii (K,)``
+    inflated (section V-B), ``peer_mask`` ``(K,)`` or ``(K, S)`` present (default all).
+    ``obstacle_circles (M, 3)`` rows ``x, y, r`` with ``M <= max_obstacles``. ``reach``: half
+    size of the box around ``current`` (or ``ego_ref[0]``); None for no box. ``current (2,)``
+    is kept inside every plane as well. With ``return_info`` also a :class:`SafeRegionInfo`.
+    """
+    if mode not in MODES:
+        raise ValueError(f"safe region mode {mode!r}; allowed: {list(MODES)}")
+    ref = np.asarray(ego_ref, dtype=np.float64).reshape(-1, 2)
+    S = ref.shape[0]
+    pc = np.asarray(peer_centers, dtype=np.float64)
+    K = pc.shape[0] if pc.size else 0
+    pc = pc.reshape(K, S, 2)
+    radii = np.asarray(peer_radii, dtype=np.float64).reshape(K)
+    if peer_mask is None:
+        mask = np.ones((K, S), dtype=bool)
+    else:
+        mask = np.broadcast_to(np.asarray(peer_mask, dtype=bool).reshape(K, -1), (K, S))
+    circles = np.zeros((0, 3)) if obstacle_circles is None else np.asarray(obstacle_circles)
+    circles = circles.reshape(-1, 3).astype(np.float64, copy=False)
+    M = circles.shape[0]
+    if M > max_obstacles:
+        raise ValueError(f"{M} obstacle circles exceed max_obstacles={max_obstacles}")
+    cur = None if current is None else np.asarray(current, dtype=np.float64).reshape(2)
+    n_box = 0 if reach is None else 4
+    F = K + max_obstacles + n_box
+    A = np.zeros((S, F, 2))
+    b = np.full((S, F), np.inf)
+    relaxed = np.zeros((S, F), dtype=bool)
+    degenerate = np.zeros((S, F), dtype=bool)
+    margin = float(feasibility_margin)
+    anchor = ref[0] if cur is None else cur
+
+    if K:
+        ok = mask.T & np.isfinite(pc).all(axis=-1).T  # (S, K)
+        centers = np.where(ok[..., None], pc.transpose(1, 0, 2), ref[:, None, :] + 1.0)
+        n, off, rel, deg = _planes(
+            ref, centers, radii[None, :], ok, ego_radius, mode, cur, margin, anchor
+        )
+        A[:, :K], b[:, :K], relaxed[:, :K], degenerate[:, :K] = n, off, rel, deg
+    if M:
+        ok = np.ones((S, M), dtype=bool)
+        centers = np.broadcast_to(circles[None, :, :2], (S, M, 2))
+        n, off, rel, deg = _planes(
+            ref, centers, circles[None, :, 2], ok, ego_radius, "supporting", cur, margin, anchor
+        )
+        sl = slice(K, K + M)
+        A[:, sl], b[:, sl], relaxed[:, sl], degenerate[:, sl] = n, off, rel, deg
+    if n_box:
+        A[:, F - 4 :] = _BOX
+        b[:, F - 4 :] = _BOX @ anchor + float(reach)
+    if return_info:
+        return A, b, SafeRegionInfo(relaxed=relaxed, degenerate=degenerate)
+    return A, b
+
+
+def contains(A: np.ndarray, b: np.ndarray, x: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether point ``x (2,)`` satisfies ``A x <= b`` (one polytope, ``A (F, 2)``, ``b (F,)``)."""
+    return bool(np.all(A @ np.asarray(x, dtype=np.float64) <= b + tol))
