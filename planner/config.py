@@ -36,9 +36,9 @@ class PlannerConfig:
     potential. `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
     'soft' penalises them with `q_waypoint` instead.
 
-    Fallback ladder when the QP fails: follow the previous plan for at most `hold_time`, then
-    re-solve with the derivative limits relaxed by `relax_factor` (the paper's two steps), then
-    brake (ours).
+    Fallback ladder when the QP fails: follow the previous plan for at most `hold_time` (with
+    `check_previous`, only while it still lies in the current safe regions), then re-solve with
+    the derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours).
     """
 
     n: int = 3
@@ -50,7 +50,7 @@ class PlannerConfig:
     q_n: float = 0.1
     q_final: float = 20.0
     q_final_vel: float = 5.0
-    q_obs: float = 20.0
+    q_obs: float = 1.0
     k_p: float = 4.0
     obstacle_threshold: float = 0.75
     q_waypoint: float = 50.0
@@ -66,6 +66,9 @@ class PlannerConfig:
     max_cluster_length: float = 0.0
     backend: str = "proxsuite"
     hold_time: float = 0.4
+    check_previous: bool = False
+    deadlock_time: float = 0.0
+    deadlock_angle: float = 0.8
     relax_factor: float = 1.5
     kp: float = 6.0
     kd: float = 4.0
@@ -85,7 +88,7 @@ class PlannerConfig:
                 raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number > 0")
         if self.tau > self.horizon:
             raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
-        for key in ("q_nm1", "q_n", "q_final", "q_final_vel", "q_obs", "q_waypoint",
+        for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel", "q_obs", "q_waypoint",
                     "obstacle_threshold", "safety_margin", "hold_time", "kp", "kd",
                     "split_jump", "max_cluster_length"):
             v = getattr(self, key)
@@ -124,7 +127,8 @@ class PlannerConfig:
         range jumps and into short pieces, obstacles also as hyperplane constraints, the
         octagon speed limit (a true norm bound) and soft waypoints."""
         return cls(region_mode="buffered", split_jump=0.3, max_cluster_length=0.6,
-                   obstacle_hyperplanes=True, limit_norm="octagon", waypoint_mode="soft")
+                   obstacle_hyperplanes=True, limit_norm="octagon", waypoint_mode="soft",
+                   check_previous=True, deadlock_time=1.0)
 
     def replace(self, **changes: Any) -> PlannerConfig:
         return dataclasses.replace(self, **changes)

@@ -52,11 +52,16 @@ def scan_points(
     return out
 
 
+def _mean_step(angles: np.ndarray) -> float:
+    n = angles.shape[0]
+    return float(angles[-1] - angles[0]) / (n - 1) if n > 1 else 0.0
+
+
 def _is_full_circle(angles: np.ndarray) -> bool:
+    """Whether the rays cover 360 degrees (the last ray is a neighbour of the first)."""
     if angles.shape[0] < 3:
         return False
-    step = float(np.median(np.diff(angles)))
-    return float(angles[-1] - angles[0]) + 1.5 * step >= 2.0 * math.pi
+    return float(angles[-1] - angles[0]) + 1.5 * _mean_step(angles) >= 2.0 * math.pi
 
 
 def cluster_labels(
@@ -90,7 +95,7 @@ def _runs(hit, points, full_circle, split_jump):
         return idx, np.zeros(0, dtype=bool), False
     P = points[idx]
     jump = np.hypot(*(P[1:] - P[:-1]).T)
-    cont = (np.diff(idx) == 1) & (jump <= split_jump)
+    cont = (idx[1:] - idx[:-1] == 1) & (jump <= split_jump)
     R = hit.shape[0]
     rotated = False
     if (
@@ -143,7 +148,7 @@ def scan_to_circles(
         raise ValueError(f"ranges {ranges.shape} and angles {angles.shape} differ")
     if max_circles <= 0 or ranges.size == 0:
         return empty
-    if ranges.size > 1 and not (np.diff(angles) > 0).all():
+    if ranges.size > 1 and not (angles[1:] > angles[:-1]).all():
         order = np.argsort(angles, kind="stable")
         ranges, angles = ranges[order], angles[order]
     with np.errstate(invalid="ignore"):
@@ -159,18 +164,24 @@ def scan_to_circles(
     starts = np.concatenate(([True], ~cont))
     lab = np.cumsum(starts) - 1
     first = np.flatnonzero(starts)
-    counts = np.diff(np.append(first, N))
+    ends = np.empty_like(first)
+    ends[:-1] = first[1:]
+    ends[-1] = N
+    counts = ends - first
 
     # Half the spacing between neighbouring ray end points, per point (pads the cover circles).
-    step = float(np.median(np.diff(angles))) if angles.size > 1 else 0.0
-    pad_pt = 0.5 * ranges[idx] * step
+    pad_pt = (0.5 * _mean_step(angles)) * ranges[idx]
 
     # --- 3a. circle fit per cluster (Bullock's centred Kasa fit) -----------------------------
     mean = np.add.reduceat(P, first, axis=0) / counts[:, None]
     U = P - mean[lab]
     u, v = U[:, 0], U[:, 1]
     uu, vv, uv = u * u, v * v, u * v
-    sums = np.add.reduceat(np.column_stack((uu, vv, uv, uu * u + u * vv, vv * v + v * uu)), first)
+    terms = np.empty((N, 5))
+    terms[:, 0], terms[:, 1], terms[:, 2] = uu, vv, uv
+    np.multiply(uu + vv, u, out=terms[:, 3])
+    np.multiply(uu + vv, v, out=terms[:, 4])
+    sums = np.add.reduceat(terms, first)
     Suu, Svv, Suv, Ru, Rv = sums.T
     det = Suu * Svv - Suv * Suv
     scale = (Suu + Svv) ** 2
@@ -179,13 +190,15 @@ def scan_to_circles(
     uc = 0.5 * (Ru * Svv - Rv * Suv) / safe_det
     vc = 0.5 * (Rv * Suu - Ru * Suv) / safe_det
     fit_r = np.sqrt(uc * uc + vc * vc + (Suu + Svv) / counts)
-    fit_c = mean + np.column_stack((uc, vc))
+    fit_c = mean.copy()
+    fit_c[:, 0] += uc
+    fit_c[:, 1] += vc
     dist_fit = np.hypot(*(P - fit_c[lab]).T)
     rms = np.sqrt(np.add.reduceat((dist_fit - fit_r[lab]) ** 2, first) / counts)
     if max_fit_radius is None:
         max_fit_radius = 0.5 * max_cluster_length if max_cluster_length > 0 else np.inf
     behind = np.hypot(*(fit_c - position).T) > np.hypot(*(mean - position).T)
-    last = np.append(first[1:], N) - 1
+    last = ends - 1
     span = np.hypot(*(P[last] - P[first]).T)
     fitted = (
         ok_det
@@ -212,7 +225,9 @@ def scan_to_circles(
     new[1:] |= piece[1:] != piece[:-1]
     sub = np.cumsum(new) - 1  # circle index of each point
     sfirst = np.flatnonzero(new)
-    slast = np.append(sfirst[1:], N) - 1
+    slast = np.empty_like(sfirst)
+    slast[:-1] = sfirst[1:] - 1
+    slast[-1] = N - 1
     s_cluster = lab[sfirst]
     s_fitted = fitted[s_cluster]
 
@@ -225,8 +240,9 @@ def scan_to_circles(
     # --- 4. drop circles lying on a known peer -----------------------------------------------
     if peer_positions is not None and len(peer_positions):
         pc = np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2)
-        radii_in = 0.0 if peer_radii is None else peer_radii
-        pr = np.broadcast_to(np.asarray(radii_in, dtype=np.float64), (pc.shape[0],))
+        pr = np.zeros(pc.shape[0])
+        if peer_radii is not None:
+            pr[:] = np.asarray(peer_radii, dtype=np.float64).reshape(-1)
         d = np.hypot(P[:, None, 0] - pc[None, :, 0], P[:, None, 1] - pc[None, :, 1])
         near = (d <= pr[None, :] + peer_margin).any(axis=1)
         on_peer = np.minimum.reduceat(near.astype(np.int8), sfirst).astype(bool)

@@ -107,6 +107,8 @@ class QPPlanner:
             self.basis = PolynomialBasis(cfg.degree, cfg.horizon)
         self.ts = cfg.tau * np.arange(1, cfg.num_samples + 1)
         self.nv = 2 * self.basis.m
+        self._pred_ts = np.concatenate(([0.0], self.ts)) if cfg.region_mode == "buffered" \
+            else self.ts
         self.ray_angles = np.asarray(layout.ray_angles)
         self.lidar_range = float(layout.lidar_range)
         self.faces = layout.max_peers + (cfg.max_circles if cfg.obstacle_hyperplanes else 0) + 4
@@ -124,11 +126,15 @@ class QPPlanner:
         self.backend = make_backend(cfg.backend, self.nv, self._n_rows, self._n_eq)
         self.last_plan: Plan | None = None
         self._prev_ok: tuple[float, np.ndarray] | None = None  # time and coeffs of last solve
+        self._moving_since = 0.0
+        self._escape_until = -math.inf
 
     # --- Policy protocol ----------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
         self.last_plan = None
         self._prev_ok = None
+        self._moving_since = 0.0
+        self._escape_until = -math.inf
         self.backend.reset()
 
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -154,8 +160,8 @@ class QPPlanner:
         peers = o["peers"]
         present = peers[:, 0] > 0.5
         radii = peer_radius(peers[:, 7], peers[:, 8], peers[:, 9] > 0.5)
-        pred = predict_peers(peers[:, 1:3], peers[:, 3:5], peers[:, 5:7], peers[:, 10], self.ts,
-                             model=cfg.prediction)
+        pred = predict_peers(peers[:, 1:3], peers[:, 3:5], peers[:, 5:7], peers[:, 10],
+                             self._pred_ts, model=cfg.prediction)
 
         # lidar -> obstacle circles (section IV)
         centers, cradii = scan_to_circles(
@@ -201,7 +207,15 @@ class QPPlanner:
         return x * (limit / norm) if norm > limit else x.copy()
 
     def _polytopes(self, p, ref, r_ego, pred, radii, present, circles):
+        """Safe polytopes. 'supporting' (paper): per sample, ego reference vs predicted peer.
+        'buffered': both robots' positions now (the peer's extrapolated by its message age) for
+        every sample, as buffered Voronoi cells: the two robots then build the same plane with
+        opposite normals, so their regions are disjoint even though each predicts the other
+        differently."""
         cfg = self.cfg
+        if cfg.region_mode == "buffered":  # pred holds t = 0 first, then the samples
+            ref = np.broadcast_to(p, ref.shape)
+            pred = np.broadcast_to(pred[:, :1, :], (pred.shape[0], len(self.ts), 2))
         obs_c = circles if cfg.obstacle_hyperplanes else np.zeros((0, 3))
         return safe_polytopes(
             ego_ref=ref, ego_radius=r_ego, peer_centers=pred, peer_radii=radii,
@@ -233,9 +247,33 @@ class QPPlanner:
             return beyond[0, 0:2].astype(np.float64), False, inside
         return rows[-1, 0:2].astype(np.float64), goal_visible, inside
 
+    def _escape(self, p, v, vmax, tgt, now):
+        """Right-hand rule against deadlocks (ours, `deadlock_time` > 0): a robot that has been
+        nearly still for `deadlock_time` while its target is more than a metre away aims to the
+        right of it for `deadlock_time`; robots that all turn right circulate instead of
+        pushing against each other's regions."""
+        cfg = self.cfg
+        if cfg.deadlock_time <= 0:
+            return tgt
+        far = math.hypot(tgt[0] - p[0], tgt[1] - p[1]) > 1.0
+        slow = math.hypot(v[0], v[1]) < 0.1 * vmax
+        if not (far and slow):
+            self._moving_since = now
+        if now < self._escape_until:
+            pass
+        elif now - self._moving_since >= cfg.deadlock_time:
+            self._escape_until = now + cfg.deadlock_time
+            self._moving_since = now
+        else:
+            return tgt
+        c, s = math.cos(-cfg.deadlock_angle), math.sin(-cfg.deadlock_angle)
+        d = tgt - p
+        return p + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
     def _costs(self, o, p, prev, circles, r_ego, now):
         cfg = self.cfg
         tgt, is_goal, inside = self._target(o)
+        tgt = self._escape(p, o["velocity"], float(o["limits"][1]), tgt, now)
         terms = [(self._H_der, np.zeros(self.nv)),
                  costs.terminal_cost(self.basis, tgt, cfg.q_final,
                                      cfg.q_final_vel if is_goal else 0.0)]
@@ -298,7 +336,8 @@ class QPPlanner:
         """The ladder: previous plan (bounded time), relaxed limits (paper), brake (ours)."""
         cfg = self.cfg
         if prev is not None and self._prev_ok is not None and \
-                now - self._prev_ok[0] <= cfg.hold_time + 1e-9:
+                now - self._prev_ok[0] <= cfg.hold_time + 1e-9 and \
+                (not cfg.check_previous or self._inside(prev, A, b)):
             stats.fallback = "previous"
             return prev
         C, l, u = self._rows(o, A, b, vmax, amax, cfg.relax_factor)
@@ -309,6 +348,11 @@ class QPPlanner:
             return x
         stats.fallback = "brake"
         return None
+
+    def _inside(self, coeffs: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
+        """Whether a trajectory keeps every sample inside its current polytope."""
+        pts = self.basis.evaluate(coeffs, self.ts)
+        return bool(np.all(np.einsum("sfa,sa->sf", A, pts) <= b + 1e-6))
 
     # --- tracking -----------------------------------------------------------------------------
     def _track(self, coeffs, p, v, heading, is_dd, vmax, amax, wmax) -> np.ndarray:

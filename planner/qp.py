@@ -213,33 +213,41 @@ def _fail(status: QPStatus, t0: float, iterations: int = 0) -> QPResult:
 class ProxsuiteBackend:
     """proxsuite ``proxqp.dense.QP``, built once with fixed sizes, updated and warm-started.
 
-    Defaults measured on planner-shaped QPs (n = 16: degree-7 polynomial x 2 axes; 210 rows =
-    30 samples x (3 hyperplanes + 4 velocity/acceleration rows); 12 equality rows; 3 x 150
-    receding-horizon steps; 2-core x86; daqp as the reference; proxsuite 0.8.0):
+    Defaults measured (2-core x86, proxsuite 0.8.0, daqp as the reference) on (a) synthetic
+    planner-shaped sequences: n = 16 (degree 7 x 2 axes), 210 rows (30 samples x (3 planes + 4
+    speed/acceleration rows)), 12 equalities, 10 x 150 receding-horizon steps; (b) 2,781 QPs
+    recorded from QPPlanner in mrenv (paper and best presets, circle_swap and intersection;
+    n = 12, 456 or 930 rows, 6 equalities, 942 of them infeasible):
 
-    - ``DenseBackend.PrimalDualLDLT``: Automatic picks PrimalLDLT here (1,500+ iterations warm).
-    - Every update resets the proximal penalties (``mu_in = 1e-2``, default ``mu_eq``, ``rho``)
-      and keeps x, y, z as the warm start. Without it 215 of 450 feasible QPs came back
-      PRIMAL_INFEASIBLE and one solve ran 2.7 million inner iterations (70 s); with it 450/450,
-      median 3 iterations.
-    - ``eps_abs = 1e-7`` (``eps_rel = 0``): primal residual <= 1e-7, objective within 2.5e-8
-      (relative) of daqp, row values (positions, velocities) within 1e-5, median 178 us.
-      At 1e-6 / 1e-5 row values were off by 2e-4 / 1e-3 for 10-20 % less time.
-    - ``eps_primal_inf = eps_dual_inf = 1e-7``: over 2,700 feasible QPs of 10 sequences (1,200
-      of them right after a genuinely infeasible one) none was called infeasible, and 300
-      infeasible ones were flagged in 0.6 ms median (1.5 ms max). The default 1e-4 called 5 of
-      450 feasible QPs infeasible, 1e-6 one of 150; 1e-9 never certified infeasibility before
-      the iteration cap (2-60 ms each).
+    - ``DenseBackend.PrimalDualLDLT``: Automatic picks PrimalLDLT here (1,500+ iterations warm,
+      DESIGN.md); with the settings below PrimalLDLT was 1.1-2x slower on (b).
+    - Every update resets the proximal penalties (``mu_in = 1e-3``, default ``mu_eq``, ``rho``)
+      and keeps x, y, z as the warm start. Without the reset 215 of 450 feasible QPs of (a)
+      came back PRIMAL_INFEASIBLE and one solve ran 2.7 million inner iterations (70 s); with
+      it all of (a) solved, median 3 iterations. On (b) ``mu_in`` 1e-1 / 1e-2 / 1e-3 failed
+      28 / 9 / 4 of the 1,839 feasible QPs.
+    - ``eps_abs = 1e-7`` (``eps_rel = 0``): on (a) objective within 2.5e-8 (relative) of daqp,
+      row values (positions, speeds) within 1e-5; 1e-6 / 1e-5 were off by 2e-4 / 1e-3 for
+      10-20 % less time.
+    - ``eps_primal_inf = eps_dual_inf = 1e-7``: on (a) no feasible QP was called infeasible
+      (1,200 of them right after an infeasible one) and 300 infeasible ones were flagged in
+      0.6 ms median. The default 1e-4 called 5 of 450 feasible QPs infeasible (35 of 1,839 on
+      (b)), 1e-6 one of 150; 1e-9 never certified infeasibility before the iteration cap.
     - ``max_iter = 30`` outer and ``max_iter_in = 30`` inner iterations: proxsuite's
-      ``max_iter`` caps only the outer loop, each outer step may run ``max_iter_in`` (default
-      1500) inner ones. Feasible planner QPs needed at most 14 outer iterations.
-    - ``update_preconditioner = False``: True tripled the time (604 us median) for no gain.
+      ``max_iter`` caps only the outer loop; each outer step may run ``max_iter_in`` (default
+      1500) inner ones. Feasible QPs of (a) needed at most 14 outer iterations.
+    - A failed solve is never warm-started from: the next solve builds a fresh workspace (see
+      :meth:`reset`).
+    - ``update_preconditioner = False``: True doubled or tripled the time for no fewer failures.
     - Equalities as a dedicated ``A x = b`` block (``n_eq``) took 178 us median against 245 us
-      as C rows with ``l == u``; both are accepted.
-    - ``retry_cold = False``: retrying a failed warm solve on a fresh workspace rescued no
-      feasible QP once the penalty reset was in, and tripled the cost of infeasible ones.
+      as C rows with ``l == u`` on (a); both are accepted.
+    - ``retry_cold = False``: retrying a failed warm solve on a fresh workspace rescued 5 of 9
+      failures on (b) (at ``mu_in = 1e-2``) but doubled the cost of every infeasible QP.
     - The residual check (``check_abs = 1e-6``, ``check_rel = 1e-7``; see module docstring)
       decides SOLVED; keep ``eps_abs`` below ``check_abs``.
+
+    On (b) daqp solved all 1,839 feasible QPs, 5-10x faster (median ~0.1 ms vs 0.3-1 ms) and
+    certified the infeasible ones 30-50x faster (0.07 ms vs 2-7 ms).
     """
 
     name = "proxsuite"
@@ -256,11 +264,12 @@ class ProxsuiteBackend:
         eps_dual_inf: float = 1e-7,
         max_iter: int = 30,
         max_iter_in: int = 30,
-        mu_in: float = 1e-2,
+        mu_in: float = 1e-3,
         retry_cold: bool = False,
         check_abs: float = 1e-6,
         check_rel: float = 1e-7,
         update_preconditioner: bool = False,
+        dense_backend: str = "PrimalDualLDLT",
     ) -> None:
         from proxsuite import proxqp  # imported here: the daqp backend must not need it
 
@@ -270,6 +279,7 @@ class ProxsuiteBackend:
         self.update_preconditioner = bool(update_preconditioner)
         self.mu_in = float(mu_in)
         self.retry_cold = bool(retry_cold)
+        self.dense_backend = str(dense_backend)
         self._settings = {
             "eps_abs": float(eps_abs),
             "eps_rel": float(eps_rel),
@@ -298,7 +308,7 @@ class ProxsuiteBackend:
             False,
             dense.HessianType.Dense,
             # Automatic picks PrimalLDLT when rows >> variables: 1,500+ warm iterations.
-            dense.DenseBackend.PrimalDualLDLT,
+            getattr(dense.DenseBackend, self.dense_backend),
         )
         s = qp.settings
         for key, value in self._settings.items():
@@ -438,6 +448,7 @@ class DaqpBackend:
         self._sense[self.n_rows :] = 5
         self._last_sense = None
         self._model = None
+        self.last_exitflag = 0  # daqp's own exit flag of the last setup/update/solve
 
     @property
     def settings(self) -> dict:
@@ -470,6 +481,7 @@ class DaqpBackend:
                 model = self._daqp.Model()
                 model.settings = self._settings
                 flag, _ = model.setup(H, g, M, bu, bl, sense)
+                self.last_exitflag = int(flag)
                 if flag < 0:
                     return _fail(QPStatus.NUMERICAL_ERROR, t0)
                 self._model = model
@@ -478,10 +490,12 @@ class DaqpBackend:
             else:
                 flag = self._model.update(H=H, f=g, A=M, bupper=bu, blower=bl)
             if flag < 0:
+                self.last_exitflag = int(flag)
                 self._model = None
                 return _fail(QPStatus.NUMERICAL_ERROR, t0)
             self._last_sense = sense.copy()
             x, _fval, exitflag, info = self._model.solve()
+            self.last_exitflag = int(exitflag)
             iters = int(info["iterations"])
             lam = np.asarray(info["lam"], dtype=np.float64)
             x = np.array(x, dtype=np.float64)

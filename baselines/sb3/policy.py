@@ -102,7 +102,7 @@ def _load(path: str) -> Checkpoint:
 
     p = Path(path)
     cfg_file = p.with_name("config.yml")
-    config = yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else {}
+    config = (yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None) or {}
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[config.get("algo", "ppo")]
     model = cls.load(p, device="cpu")
     return Checkpoint(path=p, model=model, config=config, layers=_numpy_actor(model))

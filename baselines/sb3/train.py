@@ -45,6 +45,7 @@ class TrainArgs:
     threads: int = 1  # torch threads
     max_minutes: float = 0.0  # stop early after this much wall time (0: no limit)
     eval_episodes: int = 0  # evaluate on the default task after training (seeds 0..N-1)
+    save_every: int = 0  # also save out/snapshots/model_<steps>.zip every this many steps
     verbose: int = 0
 
 
@@ -199,9 +200,14 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
                 **hp.get(algo, {}))
     if args.init_from:
         model.set_parameters(args.init_from, exact_match=True, device="cpu")
+    callbacks = [_WallClock.make(60 * args.max_minutes)]
+    if args.save_every > 0:
+        from stable_baselines3.common.callbacks import CheckpointCallback
+
+        callbacks.append(CheckpointCallback(max(1, args.save_every // venv.num_envs),
+                                            str(out / "snapshots"), name_prefix="model"))
     t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=_WallClock.make(60 * args.max_minutes),
-                progress_bar=False)
+    model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=False)
     wall = time.perf_counter() - t0
     model_path = out / "model.zip"
     model.save(model_path)

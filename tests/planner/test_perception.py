@@ -1,0 +1,180 @@
+"""planner.perception: synthetic scans of known circles and walls -> obstacle circles."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.perception import cluster_labels, scan_points, scan_to_circles
+
+R = 360
+ANGLES = -np.pi + 2 * np.pi * np.arange(R) / R  # full circle, relative to the heading
+MAX_RANGE = 8.0
+STEP = 2 * np.pi / R
+
+
+def ray_circle(o, d, c, r):
+    """Distance along unit rays d (R, 2) from o to circle (c, r); inf when missed."""
+    oc = o - c
+    b = d @ oc
+    disc = b * b - (oc @ oc - r * r)
+    t = -b - np.sqrt(np.maximum(disc, 0.0))
+    return np.where((disc >= 0) & (t > 0), t, np.inf)
+
+
+def ray_segment(o, d, p, q):
+    """Distance along unit rays d from o to segment p-q; inf when missed."""
+    e = q - p
+    denom = d[:, 0] * e[1] - d[:, 1] * e[0]
+    w = p - o
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (w[0] * e[1] - w[1] * e[0]) / denom
+        s = (w[0] * d[:, 1] - w[1] * d[:, 0]) / denom
+    ok = (np.abs(denom) > 1e-12) & (t > 0) & (s >= 0) & (s <= 1)
+    return np.where(ok, t, np.inf)
+
+
+def scan(pose, circles=(), segments=(), noise=0.0, seed=0):
+    x, y, heading = pose
+    o = np.array([x, y])
+    th = heading + ANGLES
+    d = np.column_stack((np.cos(th), np.sin(th)))
+    ranges = np.full(R, np.inf)
+    for c, r in circles:
+        ranges = np.minimum(ranges, ray_circle(o, d, np.asarray(c, float), r))
+    for p, q in segments:
+        ranges = np.minimum(ranges, ray_segment(o, d, np.asarray(p, float), np.asarray(q, float)))
+    if noise:
+        ranges = ranges + np.random.default_rng(seed).normal(scale=noise, size=R)
+    return np.minimum(ranges, MAX_RANGE)  # the lidar reports max_range for no return
+
+
+POSE = (0.5, 0.2, 0.3)
+C1, C2 = ((3.0, 0.5), 0.4), ((-1.5, 2.5), 0.3)
+WALL = ((-4.0, -2.5), (4.0, -2.5))
+
+
+def circles_of(ranges, pose=POSE, **kw):
+    return scan_to_circles(ranges, ANGLES, MAX_RANGE, np.array(pose[:2]), pose[2], **kw)
+
+
+def match(centers, radii, c, r, tol_c, tol_r):
+    d = np.linalg.norm(centers - np.asarray(c), axis=1)
+    i = int(np.argmin(d))
+    return d[i] <= tol_c and abs(radii[i] - r) <= tol_r
+
+
+def test_scan_points_eq1():
+    pts = scan_points(np.array([1.0, 2.0]), np.array([0.0, np.pi / 2]), np.array([1.0, 1.0]), 0.5)
+    np.testing.assert_allclose(pts[0], [1 + np.cos(0.5), 1 + np.sin(0.5)])
+    np.testing.assert_allclose(pts[1], [1 - 2 * np.sin(0.5), 1 + 2 * np.cos(0.5)])
+
+
+def test_circles_recovered():
+    ranges = scan(POSE, [C1, C2], [WALL])
+    centers, radii = circles_of(ranges, max_circles=40)
+    for c, r in (C1, C2):
+        assert match(centers, radii, c, r, tol_c=0.03, tol_r=0.02)
+
+
+def test_circles_recovered_with_range_noise():
+    ranges = scan(POSE, [C1, C2], noise=0.005, seed=3)
+    centers, radii = circles_of(ranges, fit_tol=0.03)
+    assert len(radii) == 2
+    for c, r in (C1, C2):
+        assert match(centers, radii, c, r, tol_c=0.06, tol_r=0.05)
+
+
+def test_wall_becomes_short_circles_that_cover_it():
+    ranges = scan(POSE, [], [WALL])
+    L = 1.0
+    centers, radii = circles_of(ranges, max_cluster_length=L, max_circles=40)
+    pad = 0.5 * MAX_RANGE * STEP  # half the ray spacing at the longest range
+    assert len(radii) >= 8  # the wall is 8 m long
+    assert radii.max() <= L / 2 + pad
+    assert np.allclose(centers[:, 1], -2.5, atol=1e-6)  # on the wall line
+    hit = ranges < MAX_RANGE
+    pts = scan_points(ranges, ANGLES, np.array(POSE[:2]), POSE[2])[hit]
+    d = np.linalg.norm(pts[:, None] - centers[None], axis=-1)
+    assert np.all((d <= radii[None] + 1e-9).any(axis=1))
+    # the paper's grouping: one circle for the whole wall, with a drastic radius
+    c_paper, r_paper = circles_of(ranges, split_jump=np.inf, max_cluster_length=0.0)
+    assert len(r_paper) == 1 and r_paper[0] >= 4.0
+
+
+def test_every_return_is_covered():
+    ranges = scan(POSE, [C1, C2], [WALL], noise=0.003, seed=1)
+    centers, radii = circles_of(ranges, max_circles=100, fit_tol=0.03)
+    hit = ranges < 0.999 * MAX_RANGE
+    pts = scan_points(ranges, ANGLES, np.array(POSE[:2]), POSE[2])[hit]
+    d = np.linalg.norm(pts[:, None] - centers[None], axis=-1)
+    assert np.all((d <= radii[None] + 1e-9).any(axis=1))
+
+
+def test_cluster_on_a_known_peer_is_dropped():
+    ranges = scan(POSE, [C1, C2], [WALL])
+    all_c, _ = circles_of(ranges, max_circles=40)
+    centers, radii = circles_of(
+        ranges, max_circles=40, peer_positions=np.array([C2[0]]), peer_radii=np.array([C2[1]])
+    )
+    assert len(radii) == len(all_c) - 1
+    assert np.linalg.norm(centers - C2[0], axis=1).min() > 1.0
+    assert match(centers, radii, *C1, tol_c=0.03, tol_r=0.02)
+
+
+def test_no_returns_give_no_circles():
+    centers, radii = circles_of(np.full(R, MAX_RANGE))
+    assert centers.shape == (0, 2) and radii.shape == (0,)
+    centers, radii = circles_of(np.full(R, np.inf))
+    assert centers.shape == (0, 2) and radii.shape == (0,)
+
+
+def test_wrap_around_cluster_is_one_cluster():
+    pose = (0.0, 0.0, 0.0)
+    behind = ((-3.0, 0.0), 0.5)  # straddles the first and last rays (angle +-pi)
+    ranges = scan(pose, [behind])
+    hit = ranges < MAX_RANGE
+    assert hit[0] and hit[-1]
+    centers, radii = circles_of(ranges, pose)
+    assert len(radii) == 1
+    assert match(centers, radii, *behind, tol_c=0.03, tol_r=0.02)
+    # without the wrap the run is cut in two (so the detection matters)
+    assert len(circles_of(ranges, pose, wrap=False)[1]) == 2
+    pts = scan_points(ranges, ANGLES, np.zeros(2), 0.0)
+    labels = cluster_labels(hit, pts, True, 0.3)
+    assert labels[0] == labels[-1] == 0 and labels.max() == 0
+    assert cluster_labels(hit, pts, False, 0.3).max() == 1
+
+
+def test_range_jump_splits_an_object_in_front_of_another():
+    pose = (0.0, 0.0, 0.0)
+    near, far = ((2.0, 0.0), 0.3), ((5.0, 0.0), 1.2)
+    ranges = scan(pose, [near, far])
+    centers, radii = circles_of(ranges, pose, split_jump=0.3, max_cluster_length=1.0)
+    assert len(radii) >= 3  # the near circle and the far one on both of its sides
+    assert match(centers, radii, *near, tol_c=0.03, tol_r=0.02)
+    # the paper: one run between no-returns, one circle
+    assert len(circles_of(ranges, pose, split_jump=np.inf, max_cluster_length=0.0)[1]) == 1
+
+
+def test_max_circles_keeps_the_nearest():
+    ranges = scan(POSE, [C1, C2], [WALL])
+    centers, radii = circles_of(ranges, max_circles=100)
+    gap = np.linalg.norm(centers - POSE[:2], axis=1) - radii
+    assert np.all(np.diff(gap) >= 0)  # nearest first
+    c3, r3 = circles_of(ranges, max_circles=3)
+    np.testing.assert_allclose(c3, centers[:3])
+    np.testing.assert_allclose(r3, radii[:3])
+    assert len(circles_of(ranges, max_circles=0)[1]) == 0
+
+
+@pytest.mark.parametrize("shift", [0.0, 0.7])
+def test_unsorted_angles_and_heading_invariance(shift):
+    """Rotating the robot and listing rays in another order does not change the world result."""
+    ranges = scan(POSE, [C1, C2])
+    base_c, base_r = circles_of(ranges)
+    order = np.random.default_rng(0).permutation(R)
+    centers, radii = scan_to_circles(
+        ranges[order], ANGLES[order] - shift, MAX_RANGE, np.array(POSE[:2]), POSE[2] + shift
+    )
+    np.testing.assert_allclose(np.sort(radii), np.sort(base_r), atol=1e-9)
