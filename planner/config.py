@@ -18,6 +18,7 @@ _CHOICES = {
     "limit_norm": ("box", "octagon"),
     "waypoint_mode": ("equality", "soft"),
     "backend": ("proxsuite", "daqp"),
+    "initial_acceleration": ("measured", "plan", "free"),
 }
 
 
@@ -33,12 +34,17 @@ class PlannerConfig:
     Costs (eq. 12-18): `q_nm1` and `q_n` weigh the integrated squared (n-1)th and nth derivatives;
     `q_final` the terminal position toward the target waypoint (`q_final_vel` the terminal
     velocity when the target is the goal); `q_obs`, `k_p` and `obstacle_threshold` the obstacle
-    potential. `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
+    potential. `initial_acceleration`: the initial state pins the measured acceleration
+    ('measured', the paper's state x = [p v a]), the previous plan's ('plan') or none ('free';
+    a measured acceleration the plan cannot undo within one sample makes the QP infeasible, as
+    measured with the rate-limited differential drive). `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
     'soft' penalises them with `q_waypoint` instead.
 
     Fallback ladder when the QP fails: follow the previous plan for at most `hold_time` (with
     `check_previous`, only while it still lies in the current safe regions), then re-solve with
     the derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours).
+    `deadlock_time > 0` turns on a right-hand rule: a robot stuck that long aims
+    `deadlock_angle` rad to the right of its target for that long.
     """
 
     n: int = 3
@@ -55,6 +61,7 @@ class PlannerConfig:
     obstacle_threshold: float = 0.75
     q_waypoint: float = 50.0
     waypoint_mode: str = "equality"
+    initial_acceleration: str = "measured"
     prediction: str = "constant_acceleration"
     region_mode: str = "supporting"
     region_reach: float = 8.0
@@ -125,10 +132,14 @@ class PlannerConfig:
     def best(cls) -> PlannerConfig:
         """Our options beyond the paper: reciprocal (buffered) regions, lidar clusters split at
         range jumps and into short pieces, obstacles also as hyperplane constraints, the
-        octagon speed limit (a true norm bound) and soft waypoints."""
+        octagon speed limit (a true norm bound), soft waypoints, the previous plan followed
+        only while still safe, a right-hand rule against deadlocks, the initial acceleration
+        taken from the previous plan, and the daqp backend (faster and, on the QPs recorded
+        from the planner, more reliable than proxsuite)."""
         return cls(region_mode="buffered", split_jump=0.3, max_cluster_length=0.6,
                    obstacle_hyperplanes=True, limit_norm="octagon", waypoint_mode="soft",
-                   check_previous=True, deadlock_time=1.0)
+                   check_previous=True, deadlock_time=1.0, initial_acceleration="plan",
+                   backend="daqp")
 
     def replace(self, **changes: Any) -> PlannerConfig:
         return dataclasses.replace(self, **changes)

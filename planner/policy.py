@@ -122,8 +122,17 @@ class QPPlanner:
         self._limit_rows = K.derivative_limits(self.basis, self.ts, 1.0, 1.0, cfg.limit_norm)[0]
         n_wp = 2 * layout.num_waypoints if cfg.waypoint_mode == "equality" else 0
         self._n_rows = n_wp + self.ts.size * self.faces + self._limit_rows.shape[0]
-        self._n_eq = 6 + self._eq_extra[0].shape[0]
-        self.backend = make_backend(cfg.backend, self.nv, self._n_rows, self._n_eq)
+        # The equality rows (initial state, Bezier continuity) have a constant matrix: eliminate
+        # them once, D = D_p(b) + N z, and solve the QP in z. It is smaller and, unlike the full
+        # problem (Hessian eigenvalues from 1e-9 to 1e2: p, v coefficients carry no curvature),
+        # well conditioned; proxsuite called feasible full problems infeasible.
+        A_eq = self._equalities(np.zeros(2), np.zeros(2), np.zeros(2))[0]  # constant matrix
+        _, sv, vt = np.linalg.svd(A_eq)
+        rank = int(np.sum(sv > 1e-10 * sv[0]))
+        self._N = vt[rank:].T  # (nv, nz) null-space basis
+        self._A_pinv = np.linalg.pinv(A_eq)
+        self.nz = self._N.shape[1]
+        self.backend = make_backend(cfg.backend, self.nz, self._n_rows)
         self.last_plan: Plan | None = None
         self._prev_ok: tuple[float, np.ndarray] | None = None  # time and coeffs of last solve
         self._moving_since = 0.0
@@ -148,6 +157,9 @@ class QPPlanner:
         vmax, amax, wmax = (float(x) for x in o["limits"][1:4])
         r_ego = float(o["body"][3]) + cfg.safety_margin
         a = self._clip(o["acceleration"], amax)
+        if cfg.initial_acceleration == "plan" and self._prev_ok is not None:
+            a = self._clip(self.basis.evaluate(self._prev_ok[1], [now - self._prev_ok[0]], 2)[0],
+                           amax)
         v0 = self._clip(v, vmax)
 
         # previous plan re-expressed from now (warm start, obstacle linearisation, fallback)
@@ -180,7 +192,7 @@ class QPPlanner:
         A_eq, b_eq = self._equalities(p, v0, a)
 
         stats = PlanStats(num_peers=int(present.sum()), num_circles=len(cradii))
-        res = self.backend.solve(H, g, C, l, u, A_eq, b_eq)
+        res = self._solve(H, g, C, l, u, b_eq)
         coeffs = self._accept(res, stats)
         if coeffs is None:
             coeffs = self._fallback(prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq)
@@ -287,7 +299,7 @@ class QPPlanner:
                                              circles[:, 2] + r_ego, self.ts, cfg.q_obs, cfg.k_p,
                                              cfg.obstacle_threshold))
         H, g = costs.stack_costs(*terms)
-        return H + 1e-9 * np.eye(self.nv), g
+        return H + 1e-8 * np.eye(self.nv), g
 
     def _hold(self, p: np.ndarray) -> np.ndarray:
         """Coefficients of the trajectory that stays at p."""
@@ -319,9 +331,26 @@ class QPPlanner:
         return K.stack_constraints(*blocks)
 
     def _equalities(self, p, v0, a0):
+        """Initial state (eq. 22's x(t_1) = x_0) and the basis' own equalities. With
+        `initial_acceleration='free'` only p and v are pinned."""
+        if self.cfg.initial_acceleration == "free":
+            a0 = None
         C0, l0, _ = K.initial_state(self.basis, p, v0, a0)
         Ce, le, _ = self._eq_extra
         return np.vstack((C0, Ce)), np.concatenate((l0, le))
+
+    def _solve(self, H, g, C, l, u, b_eq) -> QPResult:
+        """Eq. 22 in the null space of the equalities: D = D_p + N z."""
+        d_p = self._A_pinv @ b_eq
+        N = self._N
+        Hz = N.T @ H @ N
+        gz = N.T @ (H @ d_p + g)
+        Cz = C @ N
+        off = C @ d_p
+        res = self.backend.solve(0.5 * (Hz + Hz.T), gz, Cz, l - off, u - off)
+        if res.x is not None:
+            res.x = d_p + N @ res.x
+        return res
 
     def _accept(self, res: QPResult, stats: PlanStats) -> np.ndarray | None:
         stats.status = res.status.value
@@ -341,7 +370,7 @@ class QPPlanner:
             stats.fallback = "previous"
             return prev
         C, l, u = self._rows(o, A, b, vmax, amax, cfg.relax_factor)
-        res = self.backend.solve(H, g, C, l, u, A_eq, b_eq)
+        res = self._solve(H, g, C, l, u, b_eq)
         x = self._accept(res, stats)
         if x is not None:
             stats.fallback = "relaxed"

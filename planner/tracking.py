@@ -4,9 +4,9 @@
   a = a_ref + kp (p_ref - p) + kd (v_ref - v), normalised by max_accel.
 - Differential drive: the paper tracked with an MPC (2 s horizon at 10 Hz). We use the
   point-offset feedback-linearising law instead: a point a distance `l` ahead of the axle moves
-  with p_l' = R(theta) [v, l omega], so commanding p_l' = v_ref(t + l/v) + kp (p_ref - p_l)
-  gives (v, omega) in closed form, exact for the kinematic unicycle, and the env's rate limits
-  do the rest. It needs no solver and runs in microseconds; see the planner README section.
+  with p_l' = R(theta) [v, l omega], so commanding p_l' = v_ref + kp (p_ref - p) gives (v, omega)
+  in closed form, exact for the kinematic unicycle (the offset point converges to the reference
+  shifted by l along the heading), and the env's rate limits do the rest. It needs no solver and runs in microseconds; see the planner README section.
 """
 
 from __future__ import annotations
@@ -35,21 +35,14 @@ def diff_drive_action(
 ) -> np.ndarray:
     """Normalised (v, omega) action for a unicycle tracking (p_ref, v_ref) with offset point."""
     c, s = math.cos(heading), math.sin(heading)
-    p_l = p + lookahead * np.array([c, s])
-    target_l = p_ref + lookahead * _unit_or_heading(v_ref, c, s)
-    u = v_ref + kp * (target_l - p_l)
+    # The reference of the offset point is the plan shifted along the robot's own heading: the
+    # plan's direction is undefined (and flips) when it is nearly at rest.
+    u = v_ref + kp * (p_ref - p)
     v_cmd = c * u[0] + s * u[1]
     w_cmd = (-s * u[0] + c * u[1]) / lookahead
     v_cmd = float(np.clip(np.nan_to_num(v_cmd), -max_speed, max_speed))
     w_cmd = float(np.clip(np.nan_to_num(w_cmd), -max_omega, max_omega))
     return np.array([v_cmd / max_speed, w_cmd / max_omega], dtype=np.float32)
-
-
-def _unit_or_heading(v: np.ndarray, c: float, s: float) -> np.ndarray:
-    speed = math.hypot(v[0], v[1])
-    if speed < 1e-3:
-        return np.array([c, s])
-    return v / speed
 
 
 def brake_action(v: np.ndarray, max_accel: float, dt: float, is_diff_drive: bool) -> np.ndarray:
