@@ -19,8 +19,9 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install -e ".[rl,dev,classical]"
 	touch $(STAMP)
 
+# The main job: QP planner vs PPO vs ORCA vs goal seeking on the intersection (4 and 8 robots).
 demo: $(STAMP)
-	$(BIN)/python examples/demo.py
+	$(BIN)/python -m baselines.compare --out out/compare
 
 test: $(STAMP)
 	$(BIN)/ruff check .
@@ -31,6 +32,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/env_throughput.py
+	$(BIN)/python benchmarks/planner_timing.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -14,10 +14,14 @@ frame (x forward, y left) and scaled to O(1):
 | | | max_speed (2), surface gap / 5 m, peer bounding radius (m), message age (s) |
 
 For holonomic robots (world-frame acceleration commands) the policy acts in the same heading
-frame: `to_env_action` rotates its output back into the world frame (norm clipped to 1, the
-env's acceleration disc). The heading of a holonomic robot never changes, and in the
-intersection every robot starts facing the junction, so the four arms look alike to the policy.
-Differential-drive actions (v, omega) are body-frame already and pass through unchanged.
+frame and `to_env_action` rotates its output back into the world frame (norm clipped to 1). The
+heading of a holonomic robot never changes, and in the intersection every robot starts facing
+the junction, so the four arms look alike to the policy. With `action_mode="velocity"` (what the
+committed checkpoints use) a holonomic policy commands a velocity `action * max_speed` and the
+transform turns it into the env's acceleration, `(v_cmd - v) / (velocity_tau * max_accel)`
+(norm clipped to 1): stopping or yielding is then the zero action. `"acceleration"` passes the
+acceleration through (rotated). Differential-drive actions (v, omega) are body-frame velocity
+commands already and pass through unchanged in both modes.
 
 Both methods work on one observation `(size,)` or a batch `(B, size)`.
 """
@@ -41,23 +45,30 @@ class EgoFeatures:
 
     def __init__(self, layout: ObservationLayout, waypoint_scale: float = 10.0,
                  time_scale: float = 20.0, peer_scale: float = 5.0, clip: float = 5.0,
-                 rotate_actions: bool = True) -> None:
+                 rotate_actions: bool = True, action_mode: str = "acceleration",
+                 velocity_tau: float = 0.1) -> None:
+        if action_mode not in ("acceleration", "velocity"):
+            raise ValueError(f"action_mode = {action_mode!r}; allowed: 'acceleration', "
+                             "'velocity'")
         self.layout = layout
         self.waypoint_scale = float(waypoint_scale)
         self.time_scale = float(time_scale)
         self.peer_scale = float(peer_scale)
         self.clip = float(clip)
         self.rotate_actions = bool(rotate_actions)
+        self.action_mode = action_mode
+        self.velocity_tau = float(velocity_tau)
         k_w, r, k = layout.num_waypoints, layout.num_rays, layout.max_peers
         self.size = OWN_DIM + TARGET_DIM + WAYPOINT_DIM * k_w + r + 1 + PEER_DIM * k
         self.observation_space = gymnasium.spaces.Box(-self.clip, self.clip, shape=(self.size,),
                                                       dtype=np.float32)
 
-    def config(self) -> dict[str, float | bool]:
+    def config(self) -> dict[str, float | bool | str]:
         """The settings (saved next to a checkpoint)."""
         return {"waypoint_scale": self.waypoint_scale, "time_scale": self.time_scale,
                 "peer_scale": self.peer_scale, "clip": self.clip,
-                "rotate_actions": self.rotate_actions}
+                "rotate_actions": self.rotate_actions, "action_mode": self.action_mode,
+                "velocity_tau": self.velocity_tau}
 
     # --- observation ----------------------------------------------------------------------
     def __call__(self, obs: np.ndarray) -> np.ndarray:
@@ -122,7 +133,7 @@ class EgoFeatures:
     def to_env_action(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         """Policy action(s) -> env action(s): heading frame -> world frame for holonomic rows."""
         act = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        if not self.rotate_actions:
+        if not self.rotate_actions and self.action_mode == "acceleration":
             return act.astype(np.float32)
         obs = np.asarray(obs, dtype=np.float64)
         single = act.ndim == 1
@@ -130,10 +141,16 @@ class EgoFeatures:
         o = obs[None] if single else obs.reshape(-1, obs.shape[-1])
         f = self.layout.unpack(o)
         c, s = f["heading"][:, 0], f["heading"][:, 1]
+        if not self.rotate_actions:
+            c, s = np.ones_like(c), np.zeros_like(s)
         holo = f["limits"][:, 0] < 0.5
         norm = np.hypot(a[:, 0], a[:, 1])
         scale = np.where(holo, 1.0 / np.maximum(norm, 1.0), 1.0)
         ax, ay = a[:, 0] * scale, a[:, 1] * scale
         world = np.column_stack((c * ax - s * ay, s * ax + c * ay))
+        if self.action_mode == "velocity":
+            _, vmax, amax, _ = f["limits"].T
+            acc = (world * vmax[:, None] - f["velocity"]) / (self.velocity_tau * amax[:, None])
+            world = acc / np.maximum(np.hypot(acc[:, 0], acc[:, 1]), 1.0)[:, None]
         out = np.where(holo[:, None], world, a).astype(np.float32)
         return out[0] if single else out.reshape(act.shape)

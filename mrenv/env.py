@@ -179,6 +179,9 @@ class MultiRobotEnv(ParallelEnv):
         self.world.add_robots(spec.starts, spec.headings)
         self._static_segments = np.vstack((spec.walls, spec.polygon_segments()))
         self._static_circles = np.asarray(spec.circles, dtype=np.float64).reshape(-1, 3)
+        self._static_segment_owner = np.full(len(self._static_segments), -1)
+        self._static_circle_owner = np.full(len(self._static_circles), -1)
+        self._all_circles = bool(self._circle_robot.all())
 
         n = self.n
         self.time = 0.0
@@ -322,28 +325,26 @@ class MultiRobotEnv(ParallelEnv):
         """Scene primitives for the lidar: static ones plus every active robot's footprint."""
         act = self.active
         ci = np.flatnonzero(self._circle_robot & act)
-        robot_circles = np.empty((len(ci), 3))
-        robot_circles[:, 0:2] = self.pos[ci]
-        robot_circles[:, 2] = self._radius[ci]
+        n_sc = len(self._static_circles)
+        circles = np.empty((n_sc + len(ci), 3))
+        circles[:n_sc] = self._static_circles
+        circles[n_sc:, 0:2] = self.pos[ci]
+        circles[n_sc:, 2] = self._radius[ci]
+        circ_owner = np.concatenate((self._static_circle_owner, ci))
+        if self._all_circles:
+            return self._static_segments, self._static_segment_owner, circles, circ_owner
         bi = np.flatnonzero(~self._circle_robot & act)
-        if len(bi):
-            half_l = 0.5 * self._extent[bi, 0]
-            half_w = 0.5 * self._extent[bi, 1]
-            c, s = np.cos(self.heading[bi]), np.sin(self.heading[bi])
-            corners = np.stack([
-                self.pos[bi] + np.column_stack((sx * half_l * c - sy * half_w * s,
-                                                sx * half_l * s + sy * half_w * c))
-                for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))
-            ], axis=1)  # (B, 4, 2)
-            box_segs = np.concatenate((corners, np.roll(corners, -1, axis=1)), axis=2)
-            box_segs = box_segs.reshape(-1, 4)
-            box_owner = np.repeat(bi, 4)
-        else:
-            box_segs, box_owner = np.zeros((0, 4)), np.zeros(0, dtype=np.int64)
+        half_l = 0.5 * self._extent[bi, 0]
+        half_w = 0.5 * self._extent[bi, 1]
+        c, s = np.cos(self.heading[bi]), np.sin(self.heading[bi])
+        corners = np.stack([
+            self.pos[bi] + np.column_stack((sx * half_l * c - sy * half_w * s,
+                                            sx * half_l * s + sy * half_w * c))
+            for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))
+        ], axis=1)  # (B, 4, 2)
+        box_segs = np.concatenate((corners, np.roll(corners, -1, axis=1)), axis=2).reshape(-1, 4)
         segs = np.vstack((self._static_segments, box_segs))
-        seg_owner = np.concatenate((np.full(len(self._static_segments), -1), box_owner))
-        circles = np.vstack((self._static_circles, robot_circles))
-        circ_owner = np.concatenate((np.full(len(self._static_circles), -1), ci))
+        seg_owner = np.concatenate((self._static_segment_owner, np.repeat(bi, 4)))
         return segs, seg_owner, circles, circ_owner
 
     def _sense(self) -> None:

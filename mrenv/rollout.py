@@ -187,9 +187,10 @@ def rollout(
             actions[a] = pol[a].act(obs[a])
         decide += time.perf_counter() - t0
         decisions += len(actions)
-        overlays = {a: pol[a].overlay() for a in env.agents if hasattr(pol[a], "overlay")}
-        if overlays:
-            env.set_overlays(overlays)
+        if env.render_mode is not None:  # overlays only matter to a renderer
+            overlays = {a: pol[a].overlay() for a in env.agents if hasattr(pol[a], "overlay")}
+            if overlays:
+                env.set_overlays(overlays)
         was_active = env.active.copy()
         prev = env.pos.copy()
         obs, _, _, _, _ = env.step(actions)

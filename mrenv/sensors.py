@@ -192,26 +192,34 @@ class PeerLink:
         """(N, max_peers, len(PEER_FIELDS)) rows: each receiver's nearest heard peers first."""
         n, k = self.n, self.cfg.max_peers
         out = np.zeros((n, k, len(PEER_FIELDS)))
-        if self.ideal:
+        kk = min(k, n)
+        recv = np.arange(n)[:, None]
+        if self.ideal:  # every active robot hears every other one's current state
             t_sent, p, v, a, active = self._now
             have = active[None, :] & active[:, None]
             np.fill_diagonal(have, False)
-            msg = np.concatenate((p, v, a, np.full((n, 1), t_sent)), axis=1)
-            self.msg = np.broadcast_to(msg[None], (n, n, 7))
-            self.have = have
-        if not self.have.any():
-            return out
-        d = np.hypot(self.msg[..., 0] - pos[:, None, 0], self.msg[..., 1] - pos[:, None, 1])
-        d = np.where(self.have, d, np.inf)
-        kk = min(k, n)
-        order = np.argsort(d, axis=1, kind="stable")[:, :kk]
-        sel = np.take_along_axis(self.have, order, axis=1)
-        msg = np.take_along_axis(self.msg, order[..., None], axis=1)
-        rows = out[:, :kk]
+            if not have.any():
+                return out
+            d = np.hypot(p[None, :, 0] - pos[:, None, 0], p[None, :, 1] - pos[:, None, 1])
+            order = np.argsort(np.where(have, d, np.inf), axis=1, kind="stable")[:, :kk]
+            sel = have[recv, order]
+            rows = out[:, :kk]
+            rows[..., 1:3] = p[order]
+            rows[..., 3:5] = v[order]
+            rows[..., 5:7] = a[order]
+            rows[..., 10] = time - t_sent
+        else:
+            if not self.have.any():
+                return out
+            d = np.hypot(self.msg[..., 0] - pos[:, None, 0], self.msg[..., 1] - pos[:, None, 1])
+            order = np.argsort(np.where(self.have, d, np.inf), axis=1, kind="stable")[:, :kk]
+            sel = self.have[recv, order]
+            msg = self.msg[recv, order]
+            rows = out[:, :kk]
+            rows[..., 1:7] = msg[..., 0:6]
+            rows[..., 10] = time - msg[..., 6]
         rows[..., 0] = sel
-        rows[..., 1:7] = msg[..., 0:6]
         rows[..., 7:9] = self.extents[order]
         rows[..., 9] = self.is_box[order]
-        rows[..., 10] = time - msg[..., 6]
         rows[~sel] = 0.0
         return out

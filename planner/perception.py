@@ -232,6 +232,17 @@ def scan_to_circles(
     s_fitted = fitted[s_cluster]
 
     center = 0.5 * (P[sfirst] + P[slast])
+    # The sensor sees only the front of an object: move a piece's centre behind it by half its
+    # chord. For a straight wall piece of chord L the cover circle then protrudes
+    # ~0.21 L in front of the wall instead of L / 2 (so waypoints 0.5 m off a wall stay
+    # reachable when obstacles also bound the safe region).
+    # The push is along the chord's normal on the far side (a wall seen at a grazing angle is
+    # pushed into the wall, not along the ray).
+    ch = P[slast] - P[sfirst]
+    chord = np.hypot(ch[:, 0], ch[:, 1])
+    normal = np.column_stack((-ch[:, 1], ch[:, 0])) / np.maximum(chord, 1e-9)[:, None]
+    side = np.sign(np.einsum("ka,ka->k", normal, center - position))
+    center = center + (0.5 * chord * np.where(side == 0, 1.0, side))[:, None] * normal
     center[s_fitted] = fit_c[s_cluster[s_fitted]]
     cover = np.maximum.reduceat(np.hypot(*(P - center[sub]).T), sfirst)
     pad = np.maximum.reduceat(pad_pt, sfirst)

@@ -210,11 +210,14 @@ class QPPlanner:
                               polytopes=(A, b), circles=circles, stats=stats)
         if not np.isfinite(action).all():  # never hand the env a NaN
             action = brake_action(v, amax, self.dt, is_dd)
+        if not np.isfinite(action).all():
+            action = np.zeros(2, dtype=np.float32)
         return action
 
     # --- QP assembly --------------------------------------------------------------------------
     @staticmethod
     def _clip(x: np.ndarray, limit: float) -> np.ndarray:
+        limit = max(limit, 0.0)  # a garbage negative limit must not raise or flip x
         norm = math.hypot(x[0], x[1])
         return x * (limit / norm) if norm > limit else x.copy()
 

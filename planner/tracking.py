@@ -50,7 +50,7 @@ def brake_action(v: np.ndarray, max_accel: float, dt: float, is_diff_drive: bool
     if is_diff_drive:
         return np.zeros(2, dtype=np.float32)  # v command 0: the env's rate limit brakes
     speed = math.hypot(v[0], v[1])
-    if speed < 1e-9:
+    if not (speed >= 1e-9 and math.isfinite(speed) and max_accel > 0):  # also NaN-safe
         return np.zeros(2, dtype=np.float32)
     a = -v / max(dt, 1e-9)
     norm = math.hypot(a[0], a[1])

@@ -56,3 +56,19 @@ def test_action_rotation_holonomic_and_diff_drive():
     od, _ = dd.reset(seed=0)
     np.testing.assert_allclose(EgoFeatures(dd.layout).to_env_action(od["robot_0"], [0.5, -0.3]),
                                [0.5, -0.3], atol=1e-7)
+
+
+def test_velocity_action_mode_tracks_the_commanded_velocity():
+    env = mrenv.parallel_env("intersection", num_robots=1)
+    feats = EgoFeatures(env.layout, action_mode="velocity")
+    assert feats.config()["action_mode"] == "velocity"
+    obs, _ = env.reset(seed=0)
+    for _ in range(40):
+        obs, *_ = env.step({"robot_0": feats.to_env_action(obs["robot_0"], [0.5, 0.0])})
+    c, s = env.layout.unpack(obs["robot_0"])["heading"]
+    vmax = env.specs[0].max_speed
+    np.testing.assert_allclose(env.vel[0], [0.5 * vmax * c, 0.5 * vmax * s], atol=1e-3)
+    # the zero action brakes to a stop
+    for _ in range(40):
+        obs, *_ = env.step({"robot_0": feats.to_env_action(obs["robot_0"], [0.0, 0.0])})
+    assert np.hypot(*env.vel[0]) < 1e-3

@@ -113,7 +113,11 @@ def test_overlay_of_a_policy_is_handed_to_the_env():
         def overlay(self):
             return Overlay(trajectory=np.array([[0.0, 0.0], [1.0, 1.0]]))
 
-    env = mrenv.parallel_env("circle_swap", num_robots=2, max_cycles=3)
+    env = mrenv.parallel_env("circle_swap", num_robots=2, max_cycles=3, render_mode="rgb_array")
     mrenv.rollout(env, {a: Drawn(env.layout) for a in env.possible_agents}, seed=0)
     assert set(env.overlays) == {"robot_0", "robot_1"}
     assert isinstance(env.overlays["robot_0"], Overlay)
+    # without a renderer the overlays are not computed at all (they cost time every step)
+    env = mrenv.parallel_env("circle_swap", num_robots=2, max_cycles=3)
+    mrenv.rollout(env, {a: Drawn(env.layout) for a in env.possible_agents}, seed=0)
+    assert env.overlays == {}

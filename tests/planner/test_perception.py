@@ -91,8 +91,12 @@ def test_wall_becomes_short_circles_that_cover_it():
     centers, radii = circles_of(ranges, max_cluster_length=L, max_circles=40)
     pad = 0.5 * MAX_RANGE * STEP  # half the ray spacing at the longest range
     assert len(radii) >= 8  # the wall is 8 m long
-    assert radii.max() <= L / 2 + pad
-    assert np.allclose(centers[:, 1], -2.5, atol=1e-6)  # on the wall line
+    # centres lie behind the wall (away from the sensor at y = 0), so each circle protrudes in
+    # front of the wall by ~0.21 L rather than L / 2
+    assert np.all(centers[:, 1] < -2.5)
+    protrusion = centers[:, 1] + radii - (-2.5)
+    assert protrusion.max() <= 0.25 * L + pad
+    assert radii.max() <= 0.75 * L + pad
     hit = ranges < MAX_RANGE
     pts = scan_points(ranges, ANGLES, np.array(POSE[:2]), POSE[2])[hit]
     d = np.linalg.norm(pts[:, None] - centers[None], axis=-1)

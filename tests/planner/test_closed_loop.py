@@ -1,0 +1,43 @@
+"""Closed loop: the planner drives whole intersection episodes in mrenv (slow; fixed seeds).
+
+The seeds were picked once (seeds 0-9 tried, see the planner benchmarks) and are fixed: no seed
+search at test time. Eight Fireflies need longer than the default 1000 cycles (40 s): on seeds
+0-7 every robot arrived after 1107-1445 cycles, while at 1000 cycles two of them were still
+waiting their turn in the junction.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+import mrenv
+from planner import PlannerConfig, make_policies
+
+pytestmark = pytest.mark.slow
+
+
+def run(seed: int, **env_kwargs) -> tuple[mrenv.MultiRobotEnv, mrenv.EpisodeResult]:
+    env = mrenv.parallel_env("intersection", **env_kwargs)
+    result = mrenv.rollout(env, make_policies(env, PlannerConfig.best()), seed=seed)
+    return env, result
+
+
+def check(env, result) -> None:
+    outcomes = [r.outcome for r in result.robots]
+    assert outcomes == ["arrived"] * env.n, outcomes
+    assert int(env.robot_contacts.sum()) == 0
+    assert result.robot_collisions == 0
+    assert result.success_rate == 1.0
+
+
+def test_intersection_4_holonomic() -> None:
+    check(*run(0, num_robots=4))
+
+
+def test_intersection_8_holonomic() -> None:
+    check(*run(7, num_robots=8, max_cycles=2000))
+
+
+def test_intersection_4_diff_drive() -> None:
+    check(*run(3, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
+               max_cycles=2500))

@@ -1,0 +1,382 @@
+"""QPPlanner as a Policy: observation only, the last plan, the fallback ladder, the config."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import mrenv
+from mrenv.errors import ConfigError
+from mrenv.observation import ObservationLayout
+from mrenv.render import Overlay
+from planner import Plan, PlannerConfig, QPPlanner, make_policies
+from planner.qp import QPResult, QPStatus
+
+NUM_RAYS = 64
+RANGE = 6.0
+FIREFLY_BODY = (0.66, 0.66, 0.0, 0.33)
+FIREFLY_LIMITS = (0.0, 2.0, 3.0, 2.0)  # holonomic, 2 m/s, 3 m/s^2, 2 rad/s
+
+
+def standalone_layout(max_peers: int = 7) -> ObservationLayout:
+    """A layout built without any env (the planner must need nothing else)."""
+    angles = tuple(np.linspace(-math.pi, math.pi, NUM_RAYS, endpoint=False).tolist())
+    return ObservationLayout(num_waypoints=3, num_rays=NUM_RAYS, max_peers=max_peers,
+                             ray_angles=angles, lidar_range=RANGE)
+
+
+def make_obs(layout: ObservationLayout, *, time: float = 0.0, pos=(0.0, 0.0), vel=(0.0, 0.0),
+             acc=(0.0, 0.0), heading: float = 0.0, goal=(6.0, 0.0), goal_time: float = 6.0,
+             peers=(), lidar: np.ndarray | None = None) -> np.ndarray:
+    """One robot (a Firefly) with only its goal as waypoint; `peers` rows are (x, y, vx, vy)."""
+    rows = np.zeros((layout.max_peers, 11))
+    for i, (x, y, vx, vy) in enumerate(peers):
+        rows[i] = (1.0, x, y, vx, vy, 0.0, 0.0, 0.66, 0.66, 0.0, 0.0)
+    wps = np.zeros((layout.num_waypoints, 4))
+    wps[0] = (goal[0], goal[1], goal_time, 1.0)
+    return layout.pack({
+        "time": [time], "position": pos, "velocity": vel, "acceleration": acc,
+        "heading": [math.cos(heading), math.sin(heading)], "omega": [0.0],
+        "body": FIREFLY_BODY, "limits": FIREFLY_LIMITS, "waypoints": wps,
+        "lidar": np.full(layout.num_rays, RANGE) if lidar is None else lidar,
+        "lidar_age": [0.0], "peers": rows,
+    })
+
+
+def in_regions(plan: Plan, tol: float = 1e-5) -> bool:
+    A, b = plan.polytopes
+    pts = plan.positions[1:]  # positions[0] is t = 0, the polytopes start at t = tau
+    return bool(np.all(np.einsum("sfa,sa->sf", A, pts) <= b + tol))
+
+
+def infeasible() -> QPResult:
+    inf = math.inf
+    return QPResult(None, QPStatus.INFEASIBLE, 1, 1e-5, inf, inf, inf)
+
+
+class ScriptedSolve:
+    """Replaces a backend's solve: answers from `script` in turn ('infeasible' or 'real')."""
+
+    def __init__(self, real, script):
+        self.real = real
+        self.script = list(script)
+        self.calls = 0
+
+    def __call__(self, *args, **kwargs):
+        what = self.script[min(self.calls, len(self.script) - 1)]
+        self.calls += 1
+        return infeasible() if what == "infeasible" else self.real(*args, **kwargs)
+
+
+# --- observation only -------------------------------------------------------------------------
+
+
+def test_planner_needs_only_the_layout_and_observations() -> None:
+    env = mrenv.parallel_env("intersection", num_robots=3)
+    obs, _ = env.reset(seed=1)
+    agent = env.possible_agents[0]
+    snapshot = (env.pos.copy(), env.vel.copy(), env.time)
+    o = obs[agent].copy()
+    # a layout equal to the env's but built from plain numbers: nothing of the env travels
+    L = env.layout
+    layout = ObservationLayout(num_waypoints=L.num_waypoints, num_rays=L.num_rays,
+                               max_peers=L.max_peers, ray_angles=tuple(L.ray_angles),
+                               lidar_range=L.lidar_range)
+    planner = QPPlanner(agent, layout, PlannerConfig.best(), dt=env.config.dt)
+    reference = QPPlanner(agent, env.layout, PlannerConfig.best(), dt=env.config.dt)
+    for p in (planner, reference):
+        p.reset(0)
+    a1 = planner.act(o)
+    a2 = reference.act(obs[agent])
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(o, obs[agent])  # the observation is not modified
+    assert np.array_equal(env.pos, snapshot[0]) and np.array_equal(env.vel, snapshot[1])
+    assert env.time == snapshot[2]
+    # and with no env at all
+    lone = QPPlanner("robot_0", standalone_layout(), PlannerConfig.paper())
+    action = lone.act(make_obs(lone.layout))
+    assert action.shape == (2,) and action.dtype == np.float32
+    # goal straight ahead (+x), at rest with the measured acceleration 0 pinned: a gentle push
+    assert action[0] > 0.0 and abs(action[1]) < 1e-3 * action[0]
+
+
+def test_make_policies_one_planner_per_agent() -> None:
+    env = mrenv.parallel_env("intersection", num_robots=3)
+    pols = make_policies(env, PlannerConfig.paper())
+    assert sorted(pols) == sorted(env.possible_agents)
+    assert all(isinstance(p, QPPlanner) and p.dt == env.config.dt for p in pols.values())
+    assert len({id(p) for p in pols.values()}) == 3
+
+
+# --- last plan --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("cfg_name", ["paper", "best"])
+def test_last_plan_contents(cfg_name: str) -> None:
+    cfg = getattr(PlannerConfig, cfg_name)()
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, cfg)
+    assert planner.last_plan is None
+    pos = np.array([0.5, -0.3])
+    # a peer ahead-left and an obstacle wall 2 m ahead on the lidar
+    angles = np.asarray(layout.ray_angles)
+    lidar = np.full(NUM_RAYS, RANGE)
+    front = np.abs(angles) < 0.4
+    lidar[front] = 2.0 / np.cos(angles[front])
+    obs = make_obs(layout, pos=pos, vel=(0.5, 0.0), goal=(-6.0, 3.0), peers=[(2.0, 2.0, 0, 0)],
+                   lidar=lidar)
+    planner.act(obs)
+    plan = planner.last_plan
+    S = cfg.num_samples
+    assert plan is not None
+    assert plan.times.shape == (S + 1,) and plan.times[0] == 0.0
+    np.testing.assert_allclose(np.diff(plan.times), cfg.tau)
+    assert plan.positions.shape == (S + 1, 2)
+    np.testing.assert_allclose(plan.positions[0], pos, atol=1e-6)
+    A, b = plan.polytopes
+    F = layout.max_peers + (cfg.max_circles if cfg.obstacle_hyperplanes else 0) + 4
+    assert A.shape == (S, F, 2) and b.shape == (S, F)
+    assert plan.circles.ndim == 2 and plan.circles.shape[1] == 3 and len(plan.circles) >= 1
+    assert np.all(plan.circles[:, 0] > pos[0] + 1.0)  # the wall is ahead
+    st = plan.stats
+    assert st.status == "solved" and st.fallback == "none"
+    assert st.iterations >= 0 and st.solve_time_s > 0.0
+    assert st.total_time_s >= st.solve_time_s
+    assert st.num_peers == 1 and st.num_circles == len(plan.circles)
+    assert np.isfinite(st.primal_residual)
+    assert in_regions(plan)
+
+
+def test_trajectory_respects_a_peer_in_the_way() -> None:
+    """A peer sitting on the straight line to the goal: every sample stays on our side of it."""
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, PlannerConfig.paper())
+    obs = make_obs(layout, vel=(1.5, 0.0), goal=(6.0, 0.0), peers=[(2.0, 0.05, 0, 0)])
+    planner.act(obs)
+    plan = planner.last_plan
+    assert plan.stats.status == "solved"
+    assert in_regions(plan)
+    gap = np.hypot(*(plan.positions[1:] - [2.0, 0.05]).T)
+    assert gap.min() >= 0.66 - 1e-4  # both radii (0.33 each); margin subtracted in the plane
+
+
+def test_overlay_is_an_mrenv_overlay() -> None:
+    planner = QPPlanner("robot_0", standalone_layout(), PlannerConfig.best())
+    assert isinstance(planner.overlay(), Overlay)  # before any plan: empty
+    planner.act(make_obs(planner.layout, peers=[(2.0, 1.0, 0, 0)]))
+    ov = planner.overlay()
+    assert isinstance(ov, Overlay)
+    np.testing.assert_array_equal(ov.trajectory, planner.last_plan.positions)
+    assert len(ov.polygons) == 1 and ov.polygons[0].shape[1] == 2
+    assert ov.label == "none"
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_act_is_finite_on_garbage(seed: int) -> None:
+    """Finite but meaningless observations (huge, negative, zero limits): never NaN."""
+    layout = standalone_layout()
+    rng = np.random.default_rng(seed)
+    for cfg in (PlannerConfig.paper(), PlannerConfig.best()):
+        planner = QPPlanner("robot_0", layout, cfg)
+        for k in range(4):
+            obs = (rng.normal(size=layout.size) * 10.0 ** rng.integers(-2, 4)).astype(np.float32)
+            f = layout.unpack(obs)
+            if k == 1:
+                f["limits"][:] = 0.0  # zero speed and acceleration limits
+            if k == 2:
+                f["peers"][:, 0] = 1.0
+                f["peers"][:, 1:3] = f["position"]  # every peer on top of us
+            if k == 3:
+                f["lidar"][:] = 0.0
+            action = planner.act(obs)
+            assert action.shape == (2,)
+            assert np.isfinite(action).all()
+            assert np.all(np.abs(action) <= 1.0 + 1e-6)
+
+
+# --- fallback ladder ----------------------------------------------------------------------------
+
+
+def test_fallback_previous_then_brake(monkeypatch: pytest.MonkeyPatch) -> None:
+    """QP infeasible: the previous plan while within hold_time, then (relaxed failing too) brake."""
+    cfg = PlannerConfig.paper()
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, cfg)
+    v = np.array([1.0, 0.5])
+    planner.act(make_obs(layout, vel=v))
+    assert planner.last_plan.stats.fallback == "none"
+    first = planner.last_plan
+    fake = ScriptedSolve(planner.backend.solve, ["infeasible"])
+    monkeypatch.setattr(planner.backend, "solve", fake)
+    # observation times are float32: keep clear of the hold_time boundary itself
+    for k in range(1, int(round(cfg.hold_time / 0.04))):
+        t = 0.04 * k
+        p = first.positions[0] + v * t
+        planner.act(make_obs(layout, time=t, pos=p, vel=v))
+        st = planner.last_plan.stats
+        assert (st.status, st.fallback) == ("infeasible", "previous")
+        # following the previous plan: the reference is that plan, shifted to now
+        np.testing.assert_allclose(
+            planner.last_plan.positions[0], planner.basis.evaluate(first.coeffs, [t])[0],
+            atol=1e-6)
+    calls = fake.calls
+    action = planner.act(make_obs(layout, time=cfg.hold_time + 0.05, pos=(0.5, 0.25), vel=v))
+    st = planner.last_plan.stats
+    assert st.fallback == "brake"
+    assert fake.calls == calls + 2  # the QP and the relaxed QP
+    assert np.isfinite(action).all() and float(action @ v) < 0.0
+    np.testing.assert_allclose(action / np.linalg.norm(action), -v / np.linalg.norm(v), atol=1e-6)
+
+
+def test_fallback_relaxed_when_only_the_relaxed_qp_solves(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = PlannerConfig.paper()
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, cfg)
+    seen = []
+    real = planner.backend.solve
+
+    def solve(H, g, C, l, u, *rest):
+        seen.append((u - l) / 2)  # limit rows: l = -bound - offset, u = bound - offset
+        if len(seen) % 2 == 1:
+            return infeasible()
+        return real(H, g, C, l, u, *rest)
+
+    monkeypatch.setattr(planner.backend, "solve", solve)
+    planner.act(make_obs(layout, vel=(1.0, 0.0)))  # no previous plan yet: straight to relaxed
+    st = planner.last_plan.stats
+    assert (st.status, st.fallback) == ("solved", "relaxed")
+    # the relaxed QP has the derivative limits scaled by relax_factor, the rest unchanged
+    lim = planner._limit_rows.shape[0]
+    np.testing.assert_allclose(seen[1][-lim:], cfg.relax_factor * seen[0][-lim:])
+    np.testing.assert_array_equal(seen[1][:-lim], seen[0][:-lim])  # regions: inf, unchanged
+    relaxed = planner.last_plan
+    # a relaxed solution counts as a solve: the next failure falls back to it first
+    monkeypatch.setattr(planner.backend, "solve", lambda *a, **k: infeasible())
+    planner.act(make_obs(layout, time=0.04, pos=(0.04, 0.0), vel=(1.0, 0.0)))
+    assert planner.last_plan.stats.fallback == "previous"
+    np.testing.assert_allclose(planner.last_plan.positions[0],
+                               planner.basis.evaluate(relaxed.coeffs, [0.04])[0], atol=1e-6)
+
+
+@pytest.mark.parametrize("check_previous", [False, True])
+def test_check_previous_only_while_inside_regions(
+        monkeypatch: pytest.MonkeyPatch, check_previous: bool) -> None:
+    """A peer appears on the previous plan: with check_previous that plan is no fallback.
+
+    Buffered regions (best()): they are built around the current position, so the previous
+    plan can leave them (supporting regions are built around the previous plan itself)."""
+    cfg = PlannerConfig.best().replace(check_previous=check_previous)
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, cfg)
+    planner.act(make_obs(layout, vel=(1.0, 0.0)))
+    monkeypatch.setattr(planner.backend, "solve",
+                        ScriptedSolve(planner.backend.solve, ["infeasible"]))
+    # no peer: the previous plan is inside the regions either way
+    planner.act(make_obs(layout, time=0.04, pos=(0.04, 0.0), vel=(1.0, 0.0)))
+    assert planner.last_plan.stats.fallback == "previous"
+    # a peer right on the previous plan, 1.2 m ahead
+    planner.act(make_obs(layout, time=0.08, pos=(0.08, 0.0), vel=(1.0, 0.0),
+                         peers=[(1.3, 0.0, 0.0, 0.0)]))
+    prev = planner.basis.shift(planner._prev_ok[1], 0.08 - planner._prev_ok[0])
+    A, b = planner.last_plan.polytopes
+    assert not planner._inside(prev, A, b)
+    expected = "brake" if check_previous else "previous"
+    assert planner.last_plan.stats.fallback == expected
+
+
+def test_diff_drive_brake_commands_zero() -> None:
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, PlannerConfig.paper())
+    planner.backend.solve = lambda *a, **k: infeasible()
+    obs = make_obs(layout, vel=(0.2, 0.0))
+    layout.unpack(obs)["limits"][:] = (1.0, 0.22, 2.5, 2.84)
+    action = planner.act(obs)
+    assert planner.last_plan.stats.fallback == "brake"
+    np.testing.assert_array_equal(action, [0.0, 0.0])
+
+
+# --- backends and bases -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("backend", ["proxsuite", "daqp"])
+@pytest.mark.parametrize("basis", ["polynomial", "bezier"])
+def test_backends_and_bases_plan_feasibly(backend: str, basis: str) -> None:
+    cfg = PlannerConfig.paper().replace(backend=backend, basis=basis)
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, cfg)
+    assert planner.backend.name == backend
+    p = np.array([0.0, 0.0])
+    v = np.array([0.5, 0.0])
+    for k in range(5):  # a few cycles: warm starts and shifted previous plans
+        planner.act(make_obs(layout, time=0.04 * k, pos=p, vel=v, goal=(5.0, 1.0),
+                             peers=[(2.5, -0.2, -0.3, 0.0)]))
+        plan = planner.last_plan
+        assert (plan.stats.status, plan.stats.fallback) == ("solved", "none"), (k, plan.stats)
+        np.testing.assert_allclose(plan.positions[0], p, atol=1e-6)
+        assert in_regions(plan)
+        speed = np.hypot(*planner.basis.evaluate(plan.coeffs, planner.ts, 1).T)
+        assert speed.max() <= math.sqrt(2) * FIREFLY_LIMITS[1] + 1e-5  # box limit
+        p = planner.basis.evaluate(plan.coeffs, [0.04])[0]
+        v = planner.basis.evaluate(plan.coeffs, [0.04], 1)[0]
+    assert plan.positions[-1, 0] > 1.0  # it heads for the goal
+
+
+def test_backends_agree() -> None:
+    layout = standalone_layout()
+    obs = make_obs(layout, vel=(0.5, 0.2), goal=(5.0, 1.0), peers=[(2.5, -0.2, -0.3, 0.0)])
+    plans = []
+    for backend in ("proxsuite", "daqp"):
+        planner = QPPlanner("robot_0", layout, PlannerConfig.paper().replace(backend=backend))
+        planner.act(obs)
+        plans.append(planner.last_plan.positions)
+    np.testing.assert_allclose(plans[0], plans[1], atol=1e-3)
+
+
+# --- config -------------------------------------------------------------------------------------
+
+
+def test_config_from_dict_rejects_unknown_keys_and_bad_values() -> None:
+    cfg = PlannerConfig.from_dict({"horizon": 2.0, "backend": "daqp"})
+    assert cfg.horizon == 2.0 and cfg.backend == "daqp"
+    with pytest.raises(ConfigError, match="horizn"):
+        PlannerConfig.from_dict({"horizn": 2.0})
+    bad = [
+        {"horizon": 0.0}, {"horizon": math.inf}, {"tau": -0.1}, {"tau": 5.0},
+        {"n": 1}, {"n": 2.5}, {"basis": "spline"}, {"backend": "osqp"},
+        {"region_mode": "voronoi"}, {"limit_norm": "ball"}, {"waypoint_mode": "hard"},
+        {"prediction": "kalman"}, {"initial_acceleration": "zero"}, {"q_final": -1.0},
+        {"hold_time": math.nan}, {"max_circles": -1}, {"bezier_segments": 0},
+        {"relax_factor": 0.0}, {"kp": -1.0},
+    ]
+    for data in bad:
+        with pytest.raises(ConfigError):
+            PlannerConfig.from_dict(data)
+    with pytest.raises(ConfigError):
+        PlannerConfig.paper().replace(safety_margin=-0.1)
+    assert set(PlannerConfig.keys()) == {f.name for f in dataclasses.fields(PlannerConfig)}
+
+
+def test_paper_and_best_differ_in_the_documented_fields() -> None:
+    paper, best = PlannerConfig.paper(), PlannerConfig.best()
+    diff = {k for k in PlannerConfig.keys() if getattr(paper, k) != getattr(best, k)}
+    assert diff == {"region_mode", "split_jump", "max_cluster_length", "obstacle_hyperplanes",
+                    "limit_norm", "waypoint_mode", "check_previous", "deadlock_time",
+                    "initial_acceleration", "backend"}
+    # the paper's numbers and method (paper() docstring)
+    assert (paper.horizon, paper.tau, paper.obstacle_threshold) == (3.0, 0.1, 0.75)
+    assert paper.basis == "polynomial" and paper.region_mode == "supporting"
+    assert paper.limit_norm == "box" and paper.waypoint_mode == "equality"
+    assert not paper.obstacle_hyperplanes and paper.max_cluster_length == 0.0
+    assert paper.split_jump >= 1e6 and paper.deadlock_time == 0.0
+    assert paper.initial_acceleration == "measured" and not paper.check_previous
+    # ours (best() docstring)
+    assert best.region_mode == "buffered" and best.obstacle_hyperplanes
+    assert best.limit_norm == "octagon" and best.waypoint_mode == "soft"
+    assert best.check_previous and best.deadlock_time > 0
+    assert best.initial_acceleration == "plan" and best.backend == "daqp"
+    assert best.split_jump == 0.3 and best.max_cluster_length == 0.6
+    assert paper.degree == 5 and paper.num_samples == 30
