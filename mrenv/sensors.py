@@ -35,6 +35,7 @@ def cast_rays(
     circles: np.ndarray,
     segment_owner: np.ndarray | None = None,
     circle_owner: np.ndarray | None = None,
+    dirs: np.ndarray | None = None,
 ) -> np.ndarray:
     """Distance along each ray to the first hit, `max_range` when nothing is hit.
 
@@ -45,11 +46,13 @@ def cast_rays(
 
     Arrays are laid out (robot, primitive, ray) so that the reduction over primitives runs over
     contiguous rows; masked entries become NaN, which every comparison below rejects.
+    `dirs` (N, 2, R) may pass in the unit directions of `angles` when the caller has them.
     """
     n, r = angles.shape
     best = np.full((n, r), float(max_range))
     own = np.arange(n)[:, None]
-    dirs = np.stack((np.cos(angles), np.sin(angles)), axis=1)  # (N, 2, R)
+    if dirs is None:
+        dirs = np.stack((np.cos(angles), np.sin(angles)), axis=1)  # (N, 2, R)
     with np.errstate(divide="ignore", invalid="ignore"):
         if len(segments):
             ex = segments[:, 2] - segments[:, 0]
@@ -89,6 +92,7 @@ class Lidar:
         self.angles = ray_angles(cfg)
         self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
         self.dt = dt
+        self._dirs: tuple[np.ndarray, np.ndarray] | None = None
 
     def due(self, time: float, last_scan_time: float) -> bool:
         """Whether a new scan is taken at `time` (every step when rate_hz is None)."""
@@ -108,8 +112,15 @@ class Lidar:
     ) -> np.ndarray:
         """Ranges (N, num_rays), with range noise, clipped to [0, range]."""
         theta = headings[:, None] + self.angles[None, :]
+        cached = self._dirs
+        if cached is not None and cached[0].shape == headings.shape and \
+                np.array_equal(cached[0], headings):
+            dirs = cached[1]  # holonomic robots never turn: their ray directions stay put
+        else:
+            dirs = np.stack((np.cos(theta), np.sin(theta)), axis=1)
+            self._dirs = (headings.copy(), dirs)
         ranges = cast_rays(positions, theta, self.cfg.range, segments, circles,
-                           segment_owner, circle_owner)
+                           segment_owner, circle_owner, dirs=dirs)
         if self.cfg.noise_std > 0.0:
             hit = ranges < self.cfg.range
             noise = rng.normal(0.0, self.cfg.noise_std, size=ranges.shape)

@@ -180,6 +180,12 @@ def evaluate(model_path: str | Path, scenario: str, robots: int, seeds: list[int
             "per_seed": [float(r) for r in rates]}
 
 
+def _write_yaml(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w") as fh:
+        yaml.safe_dump(data, fh, sort_keys=False)
+
+
 def train(args: TrainArgs, command: str | None = None) -> Path:
     import stable_baselines3
     import torch
@@ -200,18 +206,6 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
                 **hp.get(algo, {}))
     if args.init_from:
         model.set_parameters(args.init_from, exact_match=True, device="cpu")
-    callbacks = [_WallClock.make(60 * args.max_minutes)]
-    if args.save_every > 0:
-        from stable_baselines3.common.callbacks import CheckpointCallback
-
-        callbacks.append(CheckpointCallback(max(1, args.save_every // venv.num_envs),
-                                            str(out / "snapshots"), name_prefix="model"))
-    t0 = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=False)
-    wall = time.perf_counter() - t0
-    model_path = out / "model.zip"
-    model.save(model_path)
-    venv.close()
     config: dict[str, Any] = {
         "command": command or "",
         "args": dataclasses.asdict(args),
@@ -221,20 +215,38 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         "hyperparams": hp,
         "features": venv.features.config(),
         "env": {"scenario": args.scenario, "num_robots": args.robots, **hp.get("env", {})},
-        "timesteps_done": int(model.num_timesteps),
-        "wall_time_s": round(wall, 1),
         "versions": {"mrenv": mrenv.__version__,
                      "stable_baselines3": str(stable_baselines3.__version__),
                      "torch": str(torch.__version__)},
     }
+    # written before training too, so that snapshots can be loaded while it runs
+    _write_yaml(out / "config.yml", config)
+    callbacks = [_WallClock.make(60 * args.max_minutes)]
+    if args.save_every > 0:
+        from stable_baselines3.common.callbacks import CheckpointCallback
+
+        _write_yaml(out / "snapshots" / "config.yml", config)
+        callbacks.append(CheckpointCallback(max(1, args.save_every // venv.num_envs),
+                                            str(out / "snapshots"), name_prefix="model"))
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=False)
+    wall = time.perf_counter() - t0
+    model_path = out / "model.zip"
+    model.save(model_path)
+    venv.close()
+    config["timesteps_done"] = int(model.num_timesteps)
+    config["wall_time_s"] = round(wall, 1)
+    _write_yaml(out / "config.yml", config)
     plot_learning_curve(monitor, out / "learning_curve.png",
                         title=f"{algo.upper()} {args.scenario}, {args.robots} robots")
     if args.eval_episodes > 0:
+        from baselines.sb3.policy import _load
+
+        _load.cache_clear()
         result = evaluate(model_path, args.scenario, args.robots, list(range(args.eval_episodes)))
         (out / "eval.json").write_text(json.dumps(result, indent=2))
         config["eval"] = {"success_rate": result["success_rate"], "seeds": result["seeds"]}
-    with open(out / "config.yml", "w") as fh:
-        yaml.safe_dump(config, fh, sort_keys=False)
+        _write_yaml(out / "config.yml", config)
     return model_path
 
 

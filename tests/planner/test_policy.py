@@ -174,6 +174,7 @@ def test_overlay_is_an_mrenv_overlay() -> None:
     assert ov.label == "none"
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # overflow on purpose
 @pytest.mark.parametrize("seed", range(6))
 def test_act_is_finite_on_garbage(seed: int) -> None:
     """Finite but meaningless observations (huge, negative, zero limits): never NaN."""

@@ -37,6 +37,7 @@ def test_holonomic_norm_at_most_one(seed: int) -> None:
     np.testing.assert_allclose(out / np.hypot(*out), raw / np.hypot(*raw), atol=1e-6)
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # division by zero on purpose
 def test_holonomic_finite_for_zero_max_accel() -> None:
     z = np.zeros(2)
     out = holonomic_action(z, z, np.ones(2), z, z, max_accel=0.0, kp=6.0, kd=4.0)
