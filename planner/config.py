@@ -37,7 +37,8 @@ class PlannerConfig:
     potential. `initial_acceleration`: the initial state pins the measured acceleration
     ('measured', the paper's state x = [p v a]), the previous plan's ('plan') or none ('free';
     a measured acceleration the plan cannot undo within one sample makes the QP infeasible, as
-    measured with the rate-limited differential drive). `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
+    measured with the rate-limited differential drive).
+    `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
     'soft' penalises them with `q_waypoint` instead.
 
     Fallback ladder when the QP fails: follow the previous plan for at most `hold_time` (with
@@ -95,9 +96,9 @@ class PlannerConfig:
                 raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number > 0")
         if self.tau > self.horizon:
             raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
-        for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel", "q_obs", "q_waypoint",
-                    "obstacle_threshold", "safety_margin", "hold_time", "kp", "kd",
-                    "split_jump", "max_cluster_length"):
+        for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel",
+                    "q_obs", "q_waypoint", "obstacle_threshold", "safety_margin", "hold_time",
+                    "kp", "kd", "split_jump", "max_cluster_length"):
             v = getattr(self, key)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number >= 0")

@@ -108,8 +108,14 @@ def safe_regions(
     S = ts.shape[0]
     if A.ndim != 3 or A.shape[0] != S or A.shape[2] != 2 or b.shape != A.shape[:2]:
         raise ValueError(f"expected A (S, F, 2), b (S, F) with S={S}; got {A.shape}, {b.shape}")
-    R2 = basis.rows2(ts, 0)  # (S, 2, 2m)
-    C = np.einsum("sfa,san->sfn", A, R2).reshape(S * A.shape[1], 2 * basis.m)
+    # rows2 is block diagonal per axis ([r, 0] and [0, r]), so each row is [a_x r, a_y r]:
+    # two broadcasts instead of an einsum over the zero blocks (called every cycle).
+    R0 = basis.rows(ts, 0)  # (S, m)
+    m = basis.m
+    C = np.empty((S, A.shape[1], 2 * m))
+    np.multiply(A[:, :, 0, None], R0[:, None, :], out=C[:, :, :m])
+    np.multiply(A[:, :, 1, None], R0[:, None, :], out=C[:, :, m:])
+    C = C.reshape(S * A.shape[1], 2 * m)
     u = b.reshape(-1).copy()
     return C, np.full(u.shape, -np.inf), u
 

@@ -121,7 +121,19 @@ class QPPlanner:
             self._eq_extra = K.empty_block(self.basis)
         self._limit_rows = K.derivative_limits(self.basis, self.ts, 1.0, 1.0, cfg.limit_norm)[0]
         n_wp = 2 * layout.num_waypoints if cfg.waypoint_mode == "equality" else 0
-        self._n_rows = n_wp + self.ts.size * self.faces + self._limit_rows.shape[0]
+        self._on_control_points = cfg.basis == "bezier" and cfg.region_mode == "buffered"
+        if self._on_control_points:
+            # Safety on the control points: by the convex hull property each whole segment then
+            # lies in its polytope, between samples too (the paper's future work). Buffered
+            # regions are the same polytope at every sample, so one per segment is exact; with
+            # per-sample (supporting) regions the Bezier basis is constrained at the samples.
+            h = cfg.horizon / cfg.bezier_segments
+            mids = h * (np.arange(cfg.bezier_segments) + 0.5)
+            self._seg_sample = np.abs(self.ts[None, :] - mids[:, None]).argmin(axis=1)
+            region_rows = cfg.bezier_segments * (cfg.degree + 1) * self.faces
+        else:
+            region_rows = self.ts.size * self.faces
+        self._n_rows = n_wp + region_rows + self._limit_rows.shape[0]
         # The equality rows (initial state, Bezier continuity) have a constant matrix: eliminate
         # them once, D = D_p(b) + N z, and solve the QP in z. It is smaller and, unlike the full
         # problem (Hessian eigenvalues from 1e-9 to 1e2: p, v coefficients carry no curvature),
@@ -166,7 +178,8 @@ class QPPlanner:
         prev = None
         if self._prev_ok is not None:
             prev = self.basis.shift(self._prev_ok[1], now - self._prev_ok[0])
-        ref = self.basis.evaluate(prev, self.ts) if prev is not None else np.tile(p, (len(self.ts), 1))
+        ref = (self.basis.evaluate(prev, self.ts) if prev is not None
+               else np.tile(p, (len(self.ts), 1)))
 
         # peers: prediction (eq. 2) and sizes (section V-B)
         peers = o["peers"]
@@ -324,7 +337,11 @@ class QPPlanner:
                     lw[2 * i: 2 * i + 2] = w[0:2]
                     uw[2 * i: 2 * i + 2] = w[0:2]
             blocks.append((Cw, lw, uw))
-        blocks.append(K.safe_regions(self.basis, self.ts, A, b))
+        if self._on_control_points:
+            k = self._seg_sample
+            blocks.append(K.control_point_regions(self.basis, A[k], b[k]))
+        else:
+            blocks.append(K.safe_regions(self.basis, self.ts, A, b))
         lim = self._limit_rows
         nvrows = lim.shape[0] // 2
         scale = np.concatenate((np.full(nvrows, vmax), np.full(lim.shape[0] - nvrows, amax)))
@@ -368,7 +385,7 @@ class QPPlanner:
         """The ladder: previous plan (bounded time), relaxed limits (paper), brake (ours)."""
         cfg = self.cfg
         if prev is not None and self._prev_ok is not None and \
-                now - self._prev_ok[0] <= cfg.hold_time + 1e-9 and \
+                now - self._prev_ok[0] <= cfg.hold_time + 1e-4 and \
                 (not cfg.check_previous or self._inside(prev, A, b)):
             stats.fallback = "previous"
             return prev
@@ -382,7 +399,8 @@ class QPPlanner:
         return None
 
     def _inside(self, coeffs: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
-        """Whether a trajectory keeps every sample inside its current polytope."""
+        """Whether a trajectory keeps every sample inside its current polytope (times in the
+        observation are float32, hence the 1e-4 s slack on `hold_time` above)."""
         pts = self.basis.evaluate(coeffs, self.ts)
         return bool(np.all(np.einsum("sfa,sa->sf", A, pts) <= b + 1e-6))
 

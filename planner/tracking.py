@@ -6,7 +6,8 @@
   point-offset feedback-linearising law instead: a point a distance `l` ahead of the axle moves
   with p_l' = R(theta) [v, l omega], so commanding p_l' = v_ref + kp (p_ref - p) gives (v, omega)
   in closed form, exact for the kinematic unicycle (the offset point converges to the reference
-  shifted by l along the heading), and the env's rate limits do the rest. It needs no solver and runs in microseconds; see the planner README section.
+  shifted by l along the heading), and the env's rate limits do the rest. It needs no solver
+  and runs in microseconds; see the planner README section.
 """
 
 from __future__ import annotations
