@@ -311,7 +311,8 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--backend", default="process", choices=["process", "serial", "ray"])
     ap.add_argument("--out", default="out/compare")
-    ap.add_argument("--max-cycles", type=int, default=1000)
+    ap.add_argument("--max-cycles", type=int, default=1500,
+                    help="episode limit in control steps (60 s at 25 Hz)")
     ap.add_argument("--no-gifs", action="store_true")
     ap.add_argument("--no-plots", action="store_true")
     return CompareArgs(**vars(ap.parse_args(argv)))

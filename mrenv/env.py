@@ -135,6 +135,11 @@ class MultiRobotEnv(ParallelEnv):
         ))
         self._circle_robot = np.array([s.shape == "circle" for s in self.specs])
         self._obs_space = self._make_obs_space()
+        sl = self.layout.slices
+        self._obs_template = np.zeros((self.n, self.layout.size))
+        self._obs_template[:, sl["body"]] = np.column_stack((self._extent, self._is_box,
+                                                             self._radius))
+        self._obs_template[:, sl["limits"]] = self._limits
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.agents: list[str] = []
         self.overlays: dict[str, Any] = {}
@@ -303,14 +308,16 @@ class MultiRobotEnv(ParallelEnv):
 
         obs = self._observe(stepping)
         rewards, terms_out, truncs, infos = {}, {}, {}, {}
+        terms_l = {k: v.tolist() for k, v in terms.items()}
+        rewards_l = rewards_arr.tolist()
         for i in stepping:
             agent = self.possible_agents[i]
-            rewards[agent] = float(rewards_arr[i])
+            rewards[agent] = rewards_l[i]
             terms_out[agent] = bool(terminated[i])
             truncs[agent] = bool(truncate and not terminated[i])
             if truncs[agent]:
                 self.outcome[i] = "timeout"
-            infos[agent] = self._info(i, terms, new_robot[i], new_static[i])
+            infos[agent] = self._info(i, terms_l, new_robot[i], new_static[i])
         for i in stepping:
             if terminated[i] or truncate:
                 self.active[i] = False
@@ -365,15 +372,15 @@ class MultiRobotEnv(ParallelEnv):
     def _observe(self, idx: np.ndarray) -> dict[str, np.ndarray]:
         lay, sl = self.layout, self.layout.slices
         n = self.n
-        o = np.empty((n, lay.size), dtype=np.float64)
+        o = self._obs_template.copy()  # body and limits never change
         o[:, sl["time"]] = self.time
         o[:, sl["position"]] = self.pos
         o[:, sl["velocity"]] = self.vel
         o[:, sl["acceleration"]] = self.acc
-        o[:, sl["heading"]] = np.column_stack((np.cos(self.heading), np.sin(self.heading)))
+        h = o[:, sl["heading"]]
+        np.cos(self.heading, out=h[:, 0])
+        np.sin(self.heading, out=h[:, 1])
         o[:, sl["omega"]] = self.omega[:, None]
-        o[:, sl["body"]] = np.column_stack((self._extent, self._is_box, self._radius))
-        o[:, sl["limits"]] = self._limits
         o[:, sl["waypoints"]] = self.tasks.upcoming(self.time, lay.num_waypoints).reshape(n, -1)
         o[:, sl["lidar"]] = self.scan
         o[:, sl["lidar_age"]] = self.time - self.scan_time
@@ -381,14 +388,14 @@ class MultiRobotEnv(ParallelEnv):
         o32 = o.astype(np.float32)
         return {self.possible_agents[i]: o32[i] for i in idx}
 
-    def _info(self, i: int, terms: dict[str, np.ndarray] | None, robot_c: int = 0,
+    def _info(self, i: int, terms: dict[str, list[float]] | None, robot_c: int = 0,
               static_c: int = 0) -> dict[str, Any]:
         return {
             "time": self.time,
             "outcome": self.outcome[i],
             "waypoint_index": int(self.tasks.index[i]),
             "contacts": {"robot": int(robot_c), "static": int(static_c)},
-            "reward_terms": {} if terms is None else {k: float(v[i]) for k, v in terms.items()},
+            "reward_terms": {} if terms is None else {k: v[i] for k, v in terms.items()},
         }
 
     # --- evaluation and drawing ---------------------------------------------------------------
