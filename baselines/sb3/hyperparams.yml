@@ -8,13 +8,13 @@ intersection:
     env:
       max_cycles: 500
       collision_terminates: true
-      reward: {progress: 1.0, arrival: 5.0, collision: 10.0, lateness: 0.1, effort: 0.01}
-    features: {}
+      reward: {progress: 1.0, arrival: 5.0, collision: 40.0, lateness: 0.1, effort: 0.01}
+    features: {action_mode: velocity}
     ppo:
       n_steps: 256
       batch_size: 1024
       n_epochs: 10
-      learning_rate: 3.0e-4
+      learning_rate: lin_3.0e-4
       gamma: 0.99
       gae_lambda: 0.95
       clip_range: 0.2

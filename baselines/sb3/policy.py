@@ -104,7 +104,9 @@ def _load(path: str) -> Checkpoint:
     cfg_file = p.with_name("config.yml")
     config = (yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None) or {}
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[config.get("algo", "ppo")]
-    model = cls.load(p, device="cpu")
+    # schedules are pickled closures; inference needs none of them
+    custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+    model = cls.load(p, device="cpu", custom_objects=custom)
     return Checkpoint(path=p, model=model, config=config, layers=_numpy_actor(model))
 
 

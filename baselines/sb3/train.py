@@ -46,6 +46,8 @@ class TrainArgs:
     max_minutes: float = 0.0  # stop early after this much wall time (0: no limit)
     eval_episodes: int = 0  # evaluate on the default task after training (seeds 0..N-1)
     save_every: int = 0  # also save out/snapshots/model_<steps>.zip every this many steps
+    select_every: int = 0  # validate every this many steps, keep the best as model.zip
+    select_seeds: int = 20  # validation episodes (seeds 10000, 10001, ...; never test seeds)
     verbose: int = 0
 
 
@@ -77,6 +79,26 @@ def load_hyperparams(scenario: str, robots: int, path: str | Path = HYPERPARAMS)
                        f"have {sorted(table)}")
     entry = table[scenario]
     return _merge(entry.get("default", {}), entry.get(robots, entry.get(str(robots), {})))
+
+
+def linear_schedule(start: float):
+    """SB3 schedule decaying linearly from `start` to 0 over training."""
+
+    def schedule(progress_remaining: float) -> float:
+        return progress_remaining * start
+
+    return schedule
+
+
+def algo_kwargs(hp_algo: dict) -> dict:
+    """The algorithm's YAML kwargs, with `lin_<value>` strings turned into linear schedules
+    (the rl-baselines3-zoo convention)."""
+    out = copy.deepcopy(hp_algo)
+    for key in ("learning_rate", "clip_range"):
+        v = out.get(key)
+        if isinstance(v, str) and v.startswith("lin_"):
+            out[key] = linear_schedule(float(v[4:]))
+    return out
 
 
 def _algo_class(name: str):
@@ -121,10 +143,12 @@ class _WallClock:
 
 
 def read_monitor(monitor_csv: str | Path) -> dict[str, np.ndarray]:
-    """Columns r, l, t, is_success of a monitor CSV (first line: a JSON header)."""
+    """Columns r, l, t, is_success of a monitor CSV (first line: a JSON header; `.gz` ok)."""
     import csv
+    import gzip
 
-    with open(monitor_csv) as fh:
+    opener = gzip.open if str(monitor_csv).endswith(".gz") else open
+    with opener(monitor_csv, "rt") as fh:
         fh.readline()
         rows = list(csv.DictReader(fh))
     return {k: np.array([float(r[k]) for r in rows]) for k in ("r", "l", "t", "is_success")}
@@ -135,6 +159,56 @@ def _rolling(x: np.ndarray, w: int) -> np.ndarray:
     idx = np.arange(1, len(x) + 1)
     lo = np.maximum(0, idx - w)
     return (c[idx] - c[lo]) / (idx - lo)
+
+
+VALIDATION_SEED = 10_000
+
+
+class _Selector:
+    """SB3 callback: every `every` steps, the success rate of the current policy on the default
+    task (deterministic, seeds VALIDATION_SEED + k); the best one is saved to `path`."""
+
+    @staticmethod
+    def make(every: int, scenario: str, robots: int, seeds: int, features_cfg: dict,
+             path: Path, log: list):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        import mrenv
+        from baselines.sb3.policy import Checkpoint, SB3Policy, _numpy_actor
+
+        class Selector(BaseCallback):
+            def _on_training_start(self) -> None:
+                self.best = -1.0
+                self.next = every
+                self.env = mrenv.parallel_env(scenario, num_robots=robots)
+
+            def _validate(self) -> None:
+                ckpt = Checkpoint(path=path, model=self.model, config={"features": features_cfg},
+                                  layers=_numpy_actor(self.model))
+                rates = []
+                for k in range(seeds):
+                    pols = {a: SB3Policy(a, ckpt, self.env.layout)
+                            for a in self.env.possible_agents}
+                    rates.append(mrenv.rollout(self.env, pols, seed=VALIDATION_SEED + k)
+                                 .success_rate)
+                rate = float(np.mean(rates))
+                log.append({"timesteps": int(self.num_timesteps), "success_rate": rate})
+                if self.verbose:
+                    print(f"validation at {self.num_timesteps}: success {rate:.3f}")
+                if rate > self.best:
+                    self.best = rate
+                    self.model.save(path)
+
+            def _on_step(self) -> bool:
+                if self.num_timesteps >= self.next:
+                    self.next += every
+                    self._validate()
+                return True
+
+            def _on_training_end(self) -> None:
+                self._validate()
+
+        return Selector(verbose=1)
 
 
 def plot_learning_curve(monitor_csv: str | Path, png: str | Path, title: str = "",
@@ -203,7 +277,7 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
                         hp.get("features", {}), monitor_file=monitor)
     cls = _algo_class(algo)
     model = cls("MlpPolicy", venv, seed=args.seed, device="cpu", verbose=args.verbose,
-                **hp.get(algo, {}))
+                **algo_kwargs(hp.get(algo, {})))
     if args.init_from:
         model.set_parameters(args.init_from, exact_match=True, device="cpu")
     config: dict[str, Any] = {
@@ -228,14 +302,25 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         _write_yaml(out / "snapshots" / "config.yml", config)
         callbacks.append(CheckpointCallback(max(1, args.save_every // venv.num_envs),
                                             str(out / "snapshots"), name_prefix="model"))
+    model_path = out / "model.zip"
+    selection: list[dict] = []
+    if args.select_every > 0:
+        callbacks.append(_Selector.make(args.select_every, args.scenario, args.robots,
+                                        args.select_seeds, venv.features.config(), model_path,
+                                        selection))
     t0 = time.perf_counter()
     model.learn(total_timesteps=args.timesteps, callback=callbacks, progress_bar=False)
     wall = time.perf_counter() - t0
-    model_path = out / "model.zip"
-    model.save(model_path)
+    if args.select_every <= 0:
+        model.save(model_path)
     venv.close()
     config["timesteps_done"] = int(model.num_timesteps)
     config["wall_time_s"] = round(wall, 1)
+    if selection:
+        best = dict(max(selection, key=lambda r: r["success_rate"]))
+        last = VALIDATION_SEED + args.select_seeds - 1
+        config["selection"] = {"seeds": f"{VALIDATION_SEED}..{last}", "kept": best,
+                               "history": selection}
     _write_yaml(out / "config.yml", config)
     plot_learning_curve(monitor, out / "learning_curve.png",
                         title=f"{algo.upper()} {args.scenario}, {args.robots} robots")
