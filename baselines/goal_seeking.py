@@ -18,6 +18,31 @@ import numpy as np
 from mrenv.observation import ObservationLayout
 
 
+def velocity_action(v_des: np.ndarray, f: dict[str, np.ndarray], tau: float,
+                    k_turn: float) -> np.ndarray:
+    """The env action that steers toward world-frame velocity `v_des` (decoded fields `f`).
+
+    Holonomic: acceleration (v_des - v) / tau, norm clipped to max_accel. Differential drive:
+    omega = k_turn * heading error, v = |v_des| cos(error) (turn in place while it is behind).
+    Shared by goal seeking and ORCA.
+    """
+    is_dd, vmax, amax, omax = f["limits"]
+    if is_dd > 0.5:
+        c, s = f["heading"]
+        speed = float(np.hypot(*v_des))
+        if speed < 1e-9:
+            return np.zeros(2, dtype=np.float32)
+        err = math.atan2(v_des[1], v_des[0]) - math.atan2(s, c)
+        err = (err + math.pi) % (2.0 * math.pi) - math.pi
+        v = speed * max(math.cos(err), 0.0)
+        return np.clip([v / vmax, k_turn * err / omax], -1.0, 1.0).astype(np.float32)
+    a = (v_des - f["velocity"]) / (tau * amax)
+    norm = float(np.hypot(*a))
+    if norm > 1.0:
+        a = a / norm
+    return a.astype(np.float32)
+
+
 def next_target(f: dict[str, np.ndarray]) -> tuple[np.ndarray, bool]:
     """(x, y) of the next valid waypoint in decoded fields `f`, and whether it is the last one."""
     wps = f["waypoints"]
@@ -54,20 +79,4 @@ class GoalSeekingPolicy:
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         f = self.layout.unpack(np.asarray(observation, dtype=np.float64))
-        is_dd, vmax, amax, omax = f["limits"]
-        v_des = self.desired_velocity(f)
-        if is_dd > 0.5:
-            c, s = f["heading"]
-            speed = float(np.hypot(*v_des))
-            if speed < 1e-9:
-                return np.zeros(2, dtype=np.float32)
-            err = math.atan2(v_des[1], v_des[0]) - math.atan2(s, c)
-            err = (err + math.pi) % (2.0 * math.pi) - math.pi
-            v = speed * max(math.cos(err), 0.0)
-            w = self.k_turn * err
-            return np.clip([v / vmax, w / omax], -1.0, 1.0).astype(np.float32)
-        a = (v_des - f["velocity"]) / (self.tau * amax)
-        norm = float(np.hypot(*a))
-        if norm > 1.0:
-            a = a / norm
-        return a.astype(np.float32)
+        return velocity_action(self.desired_velocity(f), f, self.tau, self.k_turn)

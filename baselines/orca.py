@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from baselines.goal_seeking import GoalSeekingPolicy
+from baselines.goal_seeking import GoalSeekingPolicy, velocity_action
 from mrenv.observation import ObservationLayout
 from mrenv.sensors import PEER_COLS
 
@@ -165,18 +165,4 @@ class ORCAPolicy:
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         v_new, f = self.new_velocity(observation)
-        is_dd, vmax, amax, omax = f["limits"]
-        if is_dd > 0.5:
-            c, s = f["heading"]
-            speed = float(np.hypot(*v_new))
-            if speed < 1e-9:
-                return np.zeros(2, dtype=np.float32)
-            err = math.atan2(v_new[1], v_new[0]) - math.atan2(s, c)
-            err = (err + math.pi) % (2.0 * math.pi) - math.pi
-            v = speed * max(math.cos(err), 0.0)
-            return np.clip([v / vmax, self.k_turn * err / omax], -1.0, 1.0).astype(np.float32)
-        a = (v_new - f["velocity"]) / (max(self.tau, self.dt) * amax)
-        norm = float(np.hypot(*a))
-        if norm > 1.0:
-            a = a / norm
-        return a.astype(np.float32)
+        return velocity_action(v_new, f, max(self.tau, self.dt), self.k_turn)
