@@ -4,13 +4,16 @@
     pol = SB3Policy("robot_0", checkpoint_path("intersection", 4), env.layout)
 
 The checkpoint folder holds `model.zip` and `config.yml` (the feature settings used in training).
-A checkpoint is loaded once per process (cached); for PPO the actor's MLP is copied into numpy,
-so `act` costs a few microseconds and no torch call. Other algorithms run through `predict`.
+A checkpoint is loaded once per process (cached). For PPO the actor's MLP runs in numpy: from
+`actor.npz` (written by the training script, checked against the zip's sha256) loading needs
+neither SB3 nor torch; without it the zip is loaded with SB3 and the actor copied out. Other
+algorithms run through `model.predict`.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,15 +52,24 @@ _ACT = {"Tanh": np.tanh, "ReLU": lambda x: np.maximum(x, 0.0), "Identity": lambd
 
 @dataclass
 class Checkpoint:
-    """A loaded model, its training config and (for PPO) the actor as numpy layers."""
+    """A checkpoint: its training config, (for PPO) the actor as numpy layers, and the SB3 model
+    (loaded on first use only: with `actor.npz` present, acting needs neither SB3 nor torch)."""
 
     path: Path
-    model: Any
     config: dict
-    layers: list[tuple[np.ndarray, np.ndarray, Any]] | None
+    layers: list[tuple[np.ndarray, np.ndarray, str]] | None
+    _model: Any = None
+
+    @property
+    def model(self) -> Any:
+        if self._model is None:
+            self._model = _sb3_load(self.path, self.config)
+        return self._model
 
     @property
     def obs_dim(self) -> int:
+        if self.layers is not None:
+            return int(self.layers[0][0].shape[1])
         return int(np.prod(self.model.observation_space.shape))
 
     def action(self, features: np.ndarray) -> np.ndarray:
@@ -67,11 +79,11 @@ class Checkpoint:
             return np.clip(np.asarray(act, dtype=np.float64), -1.0, 1.0)
         x = features.astype(np.float64)
         for w, b, fn in self.layers:
-            x = fn(w @ x + b)
+            x = _ACT[fn](w @ x + b)
         return np.clip(x, -1.0, 1.0)
 
 
-def _numpy_actor(model: Any) -> list[tuple[np.ndarray, np.ndarray, Any]] | None:
+def _numpy_actor(model: Any) -> list[tuple[np.ndarray, np.ndarray, str]] | None:
     """The PPO/A2C actor (policy_net + action_net) as numpy layers; None when not that shape."""
     import torch.nn as nn
 
@@ -82,32 +94,68 @@ def _numpy_actor(model: Any) -> list[tuple[np.ndarray, np.ndarray, Any]] | None:
         return None
     if getattr(policy, "squash_output", False):
         return None
-    layers: list[tuple[np.ndarray, np.ndarray, Any]] = []
+    layers: list[tuple[np.ndarray, np.ndarray, str]] = []
     mods = [*policy.mlp_extractor.policy_net, policy.action_net]
     for m in mods:
         if isinstance(m, nn.Linear):
             layers.append((m.weight.detach().double().numpy(), m.bias.detach().double().numpy(),
-                           _ACT["Identity"]))
+                           "Identity"))
         elif type(m).__name__ in _ACT and layers:
             w, b, _ = layers[-1]
-            layers[-1] = (w, b, _ACT[type(m).__name__])
+            layers[-1] = (w, b, type(m).__name__)
         else:
             return None
     return layers
 
 
-@functools.lru_cache(maxsize=16)
-def _load(path: str) -> Checkpoint:
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _sb3_load(path: Path, config: dict) -> Any:
     from stable_baselines3 import PPO, SAC, TD3
 
-    p = Path(path)
-    cfg_file = p.with_name("config.yml")
-    config = (yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None) or {}
     cls = {"ppo": PPO, "sac": SAC, "td3": TD3}[config.get("algo", "ppo")]
     # schedules are pickled closures; inference needs none of them
     custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    model = cls.load(p, device="cpu", custom_objects=custom)
-    return Checkpoint(path=p, model=model, config=config, layers=_numpy_actor(model))
+    return cls.load(path, device="cpu", custom_objects=custom)
+
+
+def export_actor(model_path: str | Path) -> Path | None:
+    """Write `actor.npz` next to `model.zip`: the numpy actor, tagged with the zip's sha256 (a
+    stale file is ignored). None when the model's actor is not a plain MLP."""
+    p = Path(model_path)
+    ckpt = Checkpoint(path=p, config=_read_config(p), layers=None)
+    layers = _numpy_actor(ckpt.model)
+    if layers is None:
+        return None
+    arrays: dict[str, Any] = {"sha256": np.array(_sha256(p))}
+    for k, (w, b, fn) in enumerate(layers):
+        arrays[f"w{k}"], arrays[f"b{k}"], arrays[f"act{k}"] = w, b, np.array(fn)
+    out = p.with_name("actor.npz")
+    np.savez(out, **arrays)
+    return out
+
+
+def _read_config(p: Path) -> dict:
+    cfg_file = p.with_name("config.yml")
+    return (yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None) or {}
+
+
+@functools.lru_cache(maxsize=16)
+def _load(path: str) -> Checkpoint:
+    p = Path(path)
+    config = _read_config(p)
+    npz = p.with_name("actor.npz")
+    if npz.exists():
+        with np.load(npz) as data:
+            if str(data["sha256"]) == _sha256(p):
+                n = sum(1 for k in data.files if k.startswith("w"))
+                layers = [(data[f"w{k}"], data[f"b{k}"], str(data[f"act{k}"])) for k in range(n)]
+                return Checkpoint(path=p, config=config, layers=layers)
+    ckpt = Checkpoint(path=p, config=config, layers=None)
+    ckpt.layers = _numpy_actor(ckpt.model)
+    return ckpt
 
 
 def load_checkpoint(scenario_or_path: str | Path, robots: int | None = None) -> Checkpoint:

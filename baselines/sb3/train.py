@@ -7,7 +7,8 @@ Hyperparameters and the training env's settings (reward weights, `collision_term
 `max_cycles`) come from `hyperparams.yml`, keyed by scenario and robot count. Written to `--out`:
 `model.zip` (the checkpoint), `config.yml` (arguments, resolved hyperparameters, env and feature
 settings, versions, wall time, the command), `monitor.csv` (one row per robot episode) and
-`learning_curve.png` (episode return and success rate over training steps); with
+`learning_curve.png` (episode return and success rate over training steps), `actor.npz` (the
+actor in numpy, for torch-free loading); with
 `--eval-episodes N` also `eval.json` (success rate on the default task, seeds 0..N-1).
 """
 
@@ -183,8 +184,8 @@ class _Selector:
                 self.env = mrenv.parallel_env(scenario, num_robots=robots)
 
             def _validate(self) -> None:
-                ckpt = Checkpoint(path=path, model=self.model, config={"features": features_cfg},
-                                  layers=_numpy_actor(self.model))
+                ckpt = Checkpoint(path=path, config={"features": features_cfg},
+                                  layers=_numpy_actor(self.model), _model=self.model)
                 rates = []
                 for k in range(seeds):
                     pols = {a: SB3Policy(a, ckpt, self.env.layout)
@@ -288,7 +289,8 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         "num_envs": copies * args.robots,
         "hyperparams": hp,
         "features": venv.features.config(),
-        "env": {"scenario": args.scenario, "num_robots": args.robots, **hp.get("env", {})},
+        "env": {"scenario": args.scenario, "num_robots": args.robots,
+                **copy.deepcopy(hp.get("env", {}))},
         "versions": {"mrenv": mrenv.__version__,
                      "stable_baselines3": str(stable_baselines3.__version__),
                      "torch": str(torch.__version__)},
@@ -322,12 +324,13 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         config["selection"] = {"seeds": f"{VALIDATION_SEED}..{last}", "kept": best,
                                "history": selection}
     _write_yaml(out / "config.yml", config)
+    from baselines.sb3.policy import _load, export_actor
+
+    export_actor(model_path)
+    _load.cache_clear()
     plot_learning_curve(monitor, out / "learning_curve.png",
                         title=f"{algo.upper()} {args.scenario}, {args.robots} robots")
     if args.eval_episodes > 0:
-        from baselines.sb3.policy import _load
-
-        _load.cache_clear()
         result = evaluate(model_path, args.scenario, args.robots, list(range(args.eval_episodes)))
         (out / "eval.json").write_text(json.dumps(result, indent=2))
         config["eval"] = {"success_rate": result["success_rate"], "seeds": result["seeds"]}

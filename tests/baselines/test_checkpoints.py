@@ -25,7 +25,7 @@ def test_checkpoint_loads_and_acts(robots):
     t0 = time.perf_counter()
     ckpt = load_checkpoint("intersection", robots)
     assert time.perf_counter() - t0 < 10.0
-    assert ckpt.layers is not None  # numpy actor
+    assert ckpt.layers is not None and ckpt._model is None  # numpy actor, no SB3 load
     env = mrenv.parallel_env("intersection", num_robots=robots)
     pols = make_policy_factory("ppo", env)
     assert all(isinstance(p, SB3Policy) for p in pols.values())
@@ -58,3 +58,18 @@ def test_incompatible_layout_and_missing_checkpoint_raise():
         SB3Policy("robot_0", checkpoint_path("intersection", 4), env.layout)
     with pytest.raises(FileNotFoundError, match="available"):
         checkpoint_path("intersection", 3)
+
+
+def test_stale_actor_npz_is_ignored(tmp_path):
+    import shutil
+
+    src = checkpoint_path("intersection", 4).parent
+    for name in ("model.zip", "config.yml"):
+        shutil.copy(src / name, tmp_path / name)
+    np.savez(tmp_path / "actor.npz", sha256=np.array("stale"), w0=np.zeros((2, 2)),
+             b0=np.zeros(2), act0=np.array("Identity"))
+    ckpt = load_checkpoint(tmp_path / "model.zip")
+    ref = load_checkpoint("intersection", 4)
+    assert ckpt.obs_dim == ref.obs_dim
+    x = np.linspace(-1, 1, ref.obs_dim).astype(np.float32)
+    np.testing.assert_allclose(ckpt.action(x), ref.action(x), atol=1e-9)

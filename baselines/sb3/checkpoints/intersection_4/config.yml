@@ -1,20 +1,21 @@
 command: python -m baselines.sb3.train --scenario intersection --robots 4 --timesteps
-  2600000 --max-minutes 14.5 --out /tmp/runs/i4_E --hyperparams /tmp/runs/hpE.yml
-  --save-every 500000 --verbose 1
+  3400000 --max-minutes 14 --select-every 250000 --out baselines/sb3/checkpoints/intersection_4
 args:
   scenario: intersection
   robots: 4
-  timesteps: 2600000
-  out: /tmp/runs/i4_E
+  timesteps: 3400000
+  out: baselines/sb3/checkpoints/intersection_4
   seed: 0
   init_from: ''
-  hyperparams: /tmp/runs/hpE.yml
+  hyperparams: /work/main/baselines/sb3/hyperparams.yml
   copies: 0
   threads: 1
-  max_minutes: 14.5
+  max_minutes: 14.0
   eval_episodes: 0
-  save_every: 500000
-  verbose: 1
+  save_every: 0
+  select_every: 250000
+  select_seeds: 20
+  verbose: 0
 algo: ppo
 copies: 4
 num_envs: 16
@@ -70,5 +71,37 @@ versions:
   mrenv: 0.1.0
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
-timesteps_done: 2600960
-wall_time_s: 640.6
+timesteps_done: 2890640
+wall_time_s: 844.1
+selection:
+  seeds: 10000..10019
+  kept:
+    timesteps: 1750000
+    success_rate: 0.95
+  history:
+  - timesteps: 250000
+    success_rate: 0.5625
+  - timesteps: 500000
+    success_rate: 0.825
+  - timesteps: 750000
+    success_rate: 0.775
+  - timesteps: 1000000
+    success_rate: 0.9375
+  - timesteps: 1250000
+    success_rate: 0.9
+  - timesteps: 1500000
+    success_rate: 0.925
+  - timesteps: 1750000
+    success_rate: 0.95
+  - timesteps: 2000000
+    success_rate: 0.9375
+  - timesteps: 2250000
+    success_rate: 0.9125
+  - timesteps: 2500000
+    success_rate: 0.925
+  - timesteps: 2750000
+    success_rate: 0.825
+  - timesteps: 2890640
+    success_rate: 0.875
+note: trained with --out /tmp/runs/i4_F --verbose 1 and copied here (model.zip, config.yml,
+  learning_curve.png, monitor.csv.gz); nothing else differs

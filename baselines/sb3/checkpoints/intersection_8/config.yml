@@ -1,20 +1,20 @@
 command: python -m baselines.sb3.train --scenario intersection --robots 8 --timesteps
-  2400000 --max-minutes 14.5 --init-from /tmp/runs/i4_E/model.zip --select-every 200000
-  --out /tmp/runs/i8_E --verbose 1
+  3200000 --max-minutes 14 --select-every 250000 --init-from baselines/sb3/checkpoints/intersection_4/model.zip
+  --out baselines/sb3/checkpoints/intersection_8 --verbose 1
 args:
   scenario: intersection
   robots: 8
-  timesteps: 2400000
-  out: /tmp/runs/i8_E
+  timesteps: 3200000
+  out: baselines/sb3/checkpoints/intersection_8
   seed: 0
-  init_from: /tmp/runs/i4_E/model.zip
+  init_from: baselines/sb3/checkpoints/intersection_4/model.zip
   hyperparams: /work/main/baselines/sb3/hyperparams.yml
   copies: 0
   threads: 1
-  max_minutes: 14.5
+  max_minutes: 14.0
   eval_episodes: 0
   save_every: 0
-  select_every: 200000
+  select_every: 250000
   select_seeds: 20
   verbose: 1
 algo: ppo
@@ -72,36 +72,38 @@ versions:
   mrenv: 0.1.0
   stable_baselines3: 2.9.2
   torch: 2.13.0+cpu
-timesteps_done: 2400256
-wall_time_s: 485.1
+timesteps_done: 3203072
+wall_time_s: 789.0
 selection:
   seeds: 10000..10019
-  kept: &id002
+  kept:
     timesteps: 2000000
-    success_rate: 0.68125
+    success_rate: 0.8375
   history:
-  - timesteps: 200000
-    success_rate: 0.53125
-  - timesteps: 400000
-    success_rate: 0.55
-  - timesteps: 600000
-    success_rate: 0.58125
-  - timesteps: 800000
-    success_rate: 0.5375
+  - timesteps: 250000
+    success_rate: 0.78125
+  - timesteps: 500000
+    success_rate: 0.79375
+  - timesteps: 750000
+    success_rate: 0.8
   - timesteps: 1000000
-    success_rate: 0.6375
-  - timesteps: 1200000
-    success_rate: 0.61875
-  - timesteps: 1400000
-    success_rate: 0.6
-  - timesteps: 1600000
-    success_rate: 0.50625
-  - timesteps: 1800000
-    success_rate: 0.5375
-  - *id002
-  - timesteps: 2200000
-    success_rate: 0.6625
-  - timesteps: 2400000
-    success_rate: 0.6375
-  - timesteps: 2400256
-    success_rate: 0.63125
+    success_rate: 0.74375
+  - timesteps: 1250000
+    success_rate: 0.7625
+  - timesteps: 1500000
+    success_rate: 0.81875
+  - timesteps: 1750000
+    success_rate: 0.74375
+  - timesteps: 2000000
+    success_rate: 0.8375
+  - timesteps: 2250000
+    success_rate: 0.75
+  - timesteps: 2500000
+    success_rate: 0.825
+  - timesteps: 2750000
+    success_rate: 0.7625
+  - timesteps: 3000000
+    success_rate: 0.79375
+  - timesteps: 3203072
+    success_rate: 0.8125
+note: monitor.csv was gzipped to monitor.csv.gz after training; nothing else differs
