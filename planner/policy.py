@@ -407,17 +407,15 @@ class QPPlanner:
     # --- tracking -----------------------------------------------------------------------------
     def _track(self, coeffs, p, v, heading, is_dd, vmax, amax, wmax) -> np.ndarray:
         cfg = self.cfg
-        if is_dd:
-            t = cfg.dd_lookahead
+        if is_dd:  # the plan one control period ahead, tracked by the offset-point law
             p_ref = self.basis.evaluate(coeffs, [self.dt], 0)[0]
             v_ref = self.basis.evaluate(coeffs, [self.dt], 1)[0]
-            del t
             return diff_drive_action(p, heading, p_ref, v_ref, vmax, wmax, cfg.dd_lookahead,
                                      cfg.kp / 3.0)
-        t = np.array([0.0, 0.5 * self.dt])
-        p_ref = self.basis.evaluate(coeffs, t[:1], 0)[0]
-        v_ref = self.basis.evaluate(coeffs, t[:1], 1)[0]
-        a_ref = self.basis.evaluate(coeffs, t[1:], 2)[0]
+        # state error against the plan now, feed-forward of its acceleration mid-period
+        p_ref = self.basis.evaluate(coeffs, [0.0], 0)[0]
+        v_ref = self.basis.evaluate(coeffs, [0.0], 1)[0]
+        a_ref = self.basis.evaluate(coeffs, [0.5 * self.dt], 2)[0]
         return holonomic_action(p, v, p_ref, v_ref, a_ref, amax, cfg.kp, cfg.kd)
 
     # --- drawing ------------------------------------------------------------------------------
