@@ -49,19 +49,20 @@ def from_dict(cls: type[T], data: Mapping[str, Any] | T, *, where: str | None = 
         raise ConfigError(f"{where}: {exc}") from exc
 
 
-def _check(cond: bool, where: str, name: str, value: Any, allowed: str) -> None:
+def check(cond: bool, where: str, name: str, value: Any, allowed: str) -> None:
+    """Raise ConfigError naming `where.name = value` and what is allowed unless `cond`."""
     if not cond:
         raise ConfigError(f"{where}.{name} = {value!r} is invalid; allowed: {allowed}")
 
 
-def _positive(where: str, name: str, value: Any) -> None:
+def check_positive(where: str, name: str, value: Any) -> None:
     ok = isinstance(value, (int, float)) and math.isfinite(value) and value > 0
-    _check(ok, where, name, value, "a finite number > 0")
+    check(ok, where, name, value, "a finite number > 0")
 
 
-def _non_negative(where: str, name: str, value: Any, finite: bool = True) -> None:
+def check_non_negative(where: str, name: str, value: Any, finite: bool = True) -> None:
     ok = isinstance(value, (int, float)) and value >= 0 and (math.isfinite(value) or not finite)
-    _check(ok, where, name, value, "a number >= 0" + (" (finite)" if finite else ""))
+    check(ok, where, name, value, "a number >= 0" + (" (finite)" if finite else ""))
 
 
 @dataclass(frozen=True)
@@ -88,16 +89,16 @@ class RobotSpec:
 
     def __post_init__(self) -> None:
         w = f"RobotSpec({self.name})"
-        _check(self.model in ("holonomic", "diff_drive"), w, "model", self.model,
+        check(self.model in ("holonomic", "diff_drive"), w, "model", self.model,
                "'holonomic' or 'diff_drive'")
-        _check(self.shape in ("circle", "box"), w, "shape", self.shape, "'circle' or 'box'")
+        check(self.shape in ("circle", "box"), w, "shape", self.shape, "'circle' or 'box'")
         if self.shape == "circle":
-            _positive(w, "radius", self.radius)
+            check_positive(w, "radius", self.radius)
         else:
-            _positive(w, "length", self.length)
-            _positive(w, "width", self.width)
+            check_positive(w, "length", self.length)
+            check_positive(w, "width", self.width)
         for name in ("mass", "max_speed", "max_accel", "max_omega", "max_alpha"):
-            _positive(w, name, getattr(self, name))
+            check_positive(w, name, getattr(self, name))
 
     @property
     def bounding_radius(self) -> float:
@@ -182,14 +183,14 @@ class LidarConfig:
 
     def __post_init__(self) -> None:
         w = "LidarConfig"
-        _check(isinstance(self.num_rays, int) and self.num_rays >= 1, w, "num_rays",
+        check(isinstance(self.num_rays, int) and self.num_rays >= 1, w, "num_rays",
                self.num_rays, "an int >= 1")
-        _positive(w, "range", self.range)
-        _check(isinstance(self.fov, (int, float)) and 0 < self.fov <= 2 * math.pi + 1e-9, w,
+        check_positive(w, "range", self.range)
+        check(isinstance(self.fov, (int, float)) and 0 < self.fov <= 2 * math.pi + 1e-9, w,
                "fov", self.fov, "0 < fov <= 2*pi")
         if self.rate_hz is not None:
-            _positive(w, "rate_hz", self.rate_hz)
-        _non_negative(w, "noise_std", self.noise_std)
+            check_positive(w, "rate_hz", self.rate_hz)
+        check_non_negative(w, "noise_std", self.noise_std)
 
     @classmethod
     def paper(cls) -> LidarConfig:
@@ -215,16 +216,16 @@ class LinkConfig:
 
     def __post_init__(self) -> None:
         w = "LinkConfig"
-        _check(isinstance(self.comm_range, (int, float)) and self.comm_range > 0, w,
+        check(isinstance(self.comm_range, (int, float)) and self.comm_range > 0, w,
                "comm_range", self.comm_range, "a number > 0 (inf allowed)")
-        _check(isinstance(self.max_peers, int) and self.max_peers >= 1, w, "max_peers",
+        check(isinstance(self.max_peers, int) and self.max_peers >= 1, w, "max_peers",
                self.max_peers, "an int >= 1")
         if self.rate_hz is not None:
-            _positive(w, "rate_hz", self.rate_hz)
-        _non_negative(w, "latency_s", self.latency_s)
-        _check(isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0, w,
+            check_positive(w, "rate_hz", self.rate_hz)
+        check_non_negative(w, "latency_s", self.latency_s)
+        check(isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0, w,
                "dropout", self.dropout, "0 <= dropout < 1")
-        _non_negative(w, "noise_std", self.noise_std)
+        check_non_negative(w, "noise_std", self.noise_std)
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ class RewardConfig:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
-            _check(isinstance(v, (int, float)) and math.isfinite(v), "RewardConfig", f.name, v,
+            check(isinstance(v, (int, float)) and math.isfinite(v), "RewardConfig", f.name, v,
                    "a finite number")
 
 
@@ -271,27 +272,27 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         w = "EnvConfig"
-        _check(isinstance(self.num_robots, int) and self.num_robots >= 1, w, "num_robots",
+        check(isinstance(self.num_robots, int) and self.num_robots >= 1, w, "num_robots",
                self.num_robots, "an int >= 1")
-        _check(isinstance(self.max_cycles, int) and self.max_cycles >= 1, w, "max_cycles",
+        check(isinstance(self.max_cycles, int) and self.max_cycles >= 1, w, "max_cycles",
                self.max_cycles, "an int >= 1")
-        _positive(w, "dt", self.dt)
-        _check(isinstance(self.substeps, int) and self.substeps >= 1, w, "substeps",
+        check_positive(w, "dt", self.dt)
+        check(isinstance(self.substeps, int) and self.substeps >= 1, w, "substeps",
                self.substeps, "an int >= 1")
-        _check(self.dt / self.substeps <= 0.01 + 1e-12, w, "substeps", self.substeps,
+        check(self.dt / self.substeps <= 0.01 + 1e-12, w, "substeps", self.substeps,
                f"enough substeps for physics at >= 100 Hz (dt/substeps <= 0.01; dt={self.dt})")
         robot_spec(self.robot)
         if self.team:
-            _check(len(self.team) == self.num_robots, w, "team", self.team,
+            check(len(self.team) == self.num_robots, w, "team", self.team,
                    f"one robot spec per robot ({self.num_robots} entries) or empty")
             for entry in self.team:
                 robot_spec(entry)
-        _check(isinstance(self.num_waypoints_obs, int) and self.num_waypoints_obs >= 1, w,
+        check(isinstance(self.num_waypoints_obs, int) and self.num_waypoints_obs >= 1, w,
                "num_waypoints_obs", self.num_waypoints_obs, "an int >= 1")
-        _positive(w, "waypoint_tolerance", self.waypoint_tolerance)
-        _positive(w, "goal_tolerance", self.goal_tolerance)
+        check_positive(w, "waypoint_tolerance", self.waypoint_tolerance)
+        check_positive(w, "goal_tolerance", self.goal_tolerance)
         for name, cls in self._nested.items():
-            _check(isinstance(getattr(self, name), cls), w, name, getattr(self, name),
+            check(isinstance(getattr(self, name), cls), w, name, getattr(self, name),
                    f"a {cls.__name__} or a dict of its fields")
 
     def robot_specs(self) -> tuple[RobotSpec, ...]:

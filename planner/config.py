@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from mrenv.config import from_dict
+from mrenv.config import check, check_non_negative, check_positive, from_dict
 from mrenv.errors import ConfigError
 
 _CHOICES = {
@@ -91,22 +90,17 @@ class PlannerConfig:
             raise ConfigError(f"PlannerConfig.n = {self.n!r}; allowed: an int >= 2 "
                               "(degree 2n-1 >= 3 to pin position, velocity and acceleration)")
         for key in ("horizon", "tau", "k_p", "relax_factor", "region_reach", "dd_lookahead"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number > 0")
+            check_positive("PlannerConfig", key, getattr(self, key))
         if self.tau > self.horizon:
             raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
         for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel",
                     "q_obs", "q_waypoint", "obstacle_threshold", "safety_margin", "hold_time",
                     "kp", "kd", "split_jump", "max_cluster_length"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"PlannerConfig.{key} = {v!r}; allowed: a finite number >= 0")
-        if not (isinstance(self.max_circles, int) and self.max_circles >= 0):
-            raise ConfigError(f"PlannerConfig.max_circles = {self.max_circles!r}; "
-                              "allowed: an int >= 0")
-        if not (isinstance(self.bezier_segments, int) and self.bezier_segments >= 1):
-            raise ConfigError("PlannerConfig.bezier_segments must be an int >= 1")
+            check_non_negative("PlannerConfig", key, getattr(self, key))
+        check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PlannerConfig",
+              "max_circles", self.max_circles, "an int >= 0")
+        check(isinstance(self.bezier_segments, int) and self.bezier_segments >= 1,
+              "PlannerConfig", "bezier_segments", self.bezier_segments, "an int >= 1")
 
     @property
     def degree(self) -> int:
