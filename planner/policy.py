@@ -107,8 +107,8 @@ class QPPlanner:
             self.basis = PolynomialBasis(cfg.degree, cfg.horizon)
         self.ts = cfg.tau * np.arange(1, cfg.num_samples + 1)
         self.nv = 2 * self.basis.m
-        self._pred_ts = np.concatenate(([0.0], self.ts)) if cfg.region_mode == "buffered" \
-            else self.ts
+        # buffered regions only need the peers' positions now (one polytope for every sample)
+        self._pred_ts = np.zeros(1) if cfg.region_mode == "buffered" else self.ts
         self.ray_angles = np.asarray(layout.ray_angles)
         self.lidar_range = float(layout.lidar_range)
         self.faces = layout.max_peers + (cfg.max_circles if cfg.obstacle_hyperplanes else 0) + 4
@@ -241,16 +241,20 @@ class QPPlanner:
         opposite normals, so their regions are disjoint even though each predicts the other
         differently."""
         cfg = self.cfg
-        if cfg.region_mode == "buffered":  # pred holds t = 0 first, then the samples
-            ref = np.broadcast_to(p, ref.shape)
-            pred = np.broadcast_to(pred[:, :1, :], (pred.shape[0], len(self.ts), 2))
+        buffered = cfg.region_mode == "buffered"
+        if buffered:  # pred holds the peers at t = 0 only
+            ref = p[None, :]
         obs_c = circles if cfg.obstacle_hyperplanes else np.zeros((0, 3))
-        return safe_polytopes(
+        A, b = safe_polytopes(
             ego_ref=ref, ego_radius=r_ego, peer_centers=pred, peer_radii=radii,
             peer_mask=present, mode=cfg.region_mode, obstacle_circles=obs_c,
             max_obstacles=cfg.max_circles if cfg.obstacle_hyperplanes else 0,
             reach=cfg.region_reach, current=p,
         )
+        if buffered:  # the same polytope at every sample time
+            S = len(self.ts)
+            A, b = np.repeat(A, S, axis=0), np.repeat(b, S, axis=0)
+        return A, b
 
     def _target(self, o) -> tuple[np.ndarray, bool, list[tuple[np.ndarray, float]]]:
         """Terminal target, whether it is the goal, and the waypoints inside the horizon.
