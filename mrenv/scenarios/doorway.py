@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrenv.config import RobotSpec
+from mrenv.config import RobotSpec, check_positive
 from mrenv.errors import ConfigError
 from mrenv.scenarios.base import (
     Scenario,
@@ -45,8 +45,7 @@ class Doorway(Scenario):
                 raise ConfigError(f"doorway.door_factor = {self.door_factor!r}; allowed: 1 < "
                                   "door_factor < 2 (a gap for one robot, not two abreast)")
             for name in ("room_width", "room_height", "headway", "speed_fraction"):
-                if not getattr(self, name) > 0:
-                    raise ConfigError(f"doorway.{name} = {getattr(self, name)!r}; allowed: > 0")
+                check_positive("doorway", name, getattr(self, name))
 
     def build(self, specs: Sequence[RobotSpec], rng: np.random.Generator) -> ScenarioSpec:
         o = self.options

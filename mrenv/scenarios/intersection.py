@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrenv.config import RobotSpec
+from mrenv.config import RobotSpec, check_positive
 from mrenv.errors import ConfigError
 from mrenv.scenarios.base import (
     Scenario,
@@ -74,9 +74,7 @@ class Intersection(Scenario):
 
         def __post_init__(self) -> None:
             for name in ("arm_width", "arm_length", "speed_fraction"):
-                v = getattr(self, name)
-                if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                    raise ConfigError(f"intersection.{name} = {v!r}; allowed: a number > 0")
+                check_positive("intersection", name, getattr(self, name))
             if self.speed_fraction > 1.0:
                 raise ConfigError(f"intersection.speed_fraction = {self.speed_fraction!r}; "
                                   "allowed: 0 < speed_fraction <= 1")
