@@ -170,10 +170,6 @@ class World:
         self.bodies[i].velocity = (0.0, 0.0)
         self.bodies[i].angular_velocity = 0.0
 
-    @property
-    def removed(self) -> np.ndarray:
-        return self._removed.copy()
-
     # --- pickling: pymunk buffers and cffi handles are rebuilt ---------------------------------
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
