@@ -18,6 +18,7 @@ _CHOICES = {
     "waypoint_mode": ("equality", "soft"),
     "backend": ("proxsuite", "daqp"),
     "initial_acceleration": ("measured", "plan", "free"),
+    "dd_tracker": ("mpc", "offset"),
 }
 
 
@@ -45,6 +46,11 @@ class PlannerConfig:
     the derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours).
     `deadlock_time > 0` turns on a right-hand rule: a robot stuck that long aims
     `deadlock_angle` rad to the right of its target for that long.
+
+    Tracking: holonomic robots use PD (`kp`, `kd`) plus the plan's acceleration. Differential
+    drive robots use `dd_tracker`: 'mpc' (the paper's: a unicycle MPC over `mpc_horizon` at
+    steps of `mpc_step`, on the same backend; the offset-point law if its QP fails) or 'offset'
+    (the offset-point law alone, offset `dd_lookahead`, gain `kp / 3`).
     """
 
     n: int = 3
@@ -79,6 +85,9 @@ class PlannerConfig:
     relax_factor: float = 1.5
     kp: float = 6.0
     kd: float = 4.0
+    dd_tracker: str = "mpc"
+    mpc_horizon: float = 2.0
+    mpc_step: float = 0.1
     dd_lookahead: float = 0.1
 
     def __post_init__(self) -> None:
@@ -89,8 +98,15 @@ class PlannerConfig:
         if not (isinstance(self.n, int) and self.n >= 2):
             raise ConfigError(f"PlannerConfig.n = {self.n!r}; allowed: an int >= 2 "
                               "(degree 2n-1 >= 3 to pin position, velocity and acceleration)")
-        for key in ("horizon", "tau", "k_p", "relax_factor", "region_reach", "dd_lookahead"):
+        for key in ("horizon", "tau", "k_p", "relax_factor", "region_reach", "dd_lookahead",
+                    "mpc_horizon", "mpc_step"):
             check_positive("PlannerConfig", key, getattr(self, key))
+        if self.mpc_step > self.mpc_horizon:
+            raise ConfigError(f"PlannerConfig.mpc_step = {self.mpc_step} exceeds "
+                              f"mpc_horizon = {self.mpc_horizon}")
+        if self.mpc_horizon > self.horizon:
+            raise ConfigError(f"PlannerConfig.mpc_horizon = {self.mpc_horizon} exceeds the plan's "
+                              f"horizon = {self.horizon}")
         if self.tau > self.horizon:
             raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
         for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel",

@@ -10,7 +10,8 @@ One `act` = one planning cycle (25 Hz by default):
    cost quadratised around the previous plan (eq. 16-18); initial state, waypoints (eq. 19), safe
    regions (eq. 20), derivative limits (eq. 21);
 5. solve (proxsuite, warm started; or daqp), check the result, fall back when it fails;
-6. track the plan: PD + feed-forward (holonomic) or the offset-point law (differential drive).
+6. track the plan: PD + feed-forward (holonomic), or for differential drive the unicycle MPC
+   (the paper's) or the offset-point law.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from planner import constraints as K
 from planner import costs
 from planner.bezier import PiecewiseBezier
 from planner.config import PlannerConfig
+from planner.mpc import UnicycleMPC
 from planner.perception import scan_to_circles
 from planner.polynomial import PolynomialBasis
 from planner.prediction import peer_radius, predict_peers
@@ -49,6 +51,9 @@ class PlanStats:
     primal_residual: float = math.inf
     num_peers: int = 0
     num_circles: int = 0
+    tracker: str = "pd"  # 'pd', 'mpc', 'offset' (also the MPC's fallback) or 'brake'
+    tracker_time_s: float = 0.0
+    tracking_error: float = math.nan  # |p - previous plan at now| (m)
 
 
 @dataclass
@@ -145,6 +150,9 @@ class QPPlanner:
         self._A_pinv = np.linalg.pinv(A_eq)
         self.nz = self._N.shape[1]
         self.backend = make_backend(cfg.backend, self.nz, self._n_rows)
+        self.mpc = (UnicycleMPC(cfg.mpc_horizon, cfg.mpc_step, cfg.backend)
+                    if cfg.dd_tracker == "mpc" else None)
+        self._mpc_time = -math.inf
         self.last_plan: Plan | None = None
         self._prev_ok: tuple[float, np.ndarray] | None = None  # time and coeffs of last solve
         self._moving_since = 0.0
@@ -157,6 +165,9 @@ class QPPlanner:
         self._moving_since = 0.0
         self._escape_until = -math.inf
         self.backend.reset()
+        self._mpc_time = -math.inf
+        if self.mpc is not None:
+            self.mpc.reset()
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         t_start = time.perf_counter()
@@ -176,8 +187,11 @@ class QPPlanner:
 
         # previous plan re-expressed from now (warm start, obstacle linearisation, fallback)
         prev = None
+        stats = PlanStats()
         if self._prev_ok is not None:
             prev = self.basis.shift(self._prev_ok[1], now - self._prev_ok[0])
+            d = self.basis.evaluate(prev, [0.0], 0)[0] - p
+            stats.tracking_error = math.hypot(d[0], d[1])
         ref = (self.basis.evaluate(prev, self.ts) if prev is not None
                else np.tile(p, (len(self.ts), 1)))
 
@@ -204,17 +218,20 @@ class QPPlanner:
         C, l, u = self._rows(o, A, b, vmax, amax, 1.0)
         A_eq, b_eq = self._equalities(p, v0, a)
 
-        stats = PlanStats(num_peers=int(present.sum()), num_circles=len(cradii))
+        stats.num_peers, stats.num_circles = int(present.sum()), len(cradii)
         res = self._solve(H, g, C, l, u, b_eq)
         coeffs = self._accept(res, stats)
         if coeffs is None:
             coeffs = self._fallback(prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq)
         if coeffs is not None and stats.fallback in ("none", "relaxed"):
             self._prev_ok = (now, coeffs)
+        t_track = time.perf_counter()
         if coeffs is not None:
-            action = self._track(coeffs, p, v, heading, is_dd, vmax, amax, wmax)
+            action = self._track(coeffs, o, now, heading, is_dd, vmax, amax, wmax, stats)
         else:
             action = brake_action(v, amax, self.dt, is_dd)
+            stats.tracker = "brake"
+        stats.tracker_time_s = time.perf_counter() - t_track
         positions = (self.basis.evaluate(coeffs, np.concatenate(([0.0], self.ts)))
                      if coeffs is not None else p[None, :].copy())
         stats.total_time_s = time.perf_counter() - t_start
@@ -409,9 +426,23 @@ class QPPlanner:
         return bool(np.all(np.einsum("sfa,sa->sf", A, pts) <= b + 1e-6))
 
     # --- tracking -----------------------------------------------------------------------------
-    def _track(self, coeffs, p, v, heading, is_dd, vmax, amax, wmax) -> np.ndarray:
+    def _track(self, coeffs, o, now, heading, is_dd, vmax, amax, wmax, stats) -> np.ndarray:
         cfg = self.cfg
+        p, v = o["position"], o["velocity"]
+        if is_dd and self.mpc is not None:
+            mpc = self.mpc
+            p_ref = self.basis.evaluate(coeffs, mpc.times, 0)
+            v_fwd = v[0] * math.cos(heading) + v[1] * math.sin(heading)
+            elapsed = min(max(now - self._mpc_time, 0.0), mpc.h * mpc.K)
+            u, res = mpc.solve(p, heading, v_fwd, float(o["omega"][0]), p_ref, vmax, wmax, amax,
+                               elapsed)
+            self._mpc_time = now
+            if res.status is QPStatus.SOLVED and np.isfinite(u).all() and vmax > 0 and wmax > 0:
+                stats.tracker = "mpc"
+                u = np.clip(u / (vmax, wmax), -1.0, 1.0)
+                return u.astype(np.float32)
         if is_dd:  # the plan one control period ahead, tracked by the offset-point law
+            stats.tracker = "offset"
             p_ref = self.basis.evaluate(coeffs, [self.dt], 0)[0]
             v_ref = self.basis.evaluate(coeffs, [self.dt], 1)[0]
             return diff_drive_action(p, heading, p_ref, v_ref, vmax, wmax, cfg.dd_lookahead,

@@ -2,12 +2,13 @@
 
 - Holonomic: feed-forward acceleration of the plan plus PD on the position and velocity error,
   a = a_ref + kp (p_ref - p) + kd (v_ref - v), normalised by max_accel.
-- Differential drive: the paper tracked with an MPC (2 s horizon at 10 Hz). We use the
-  point-offset feedback-linearising law instead: a point a distance `l` ahead of the axle moves
-  with p_l' = R(theta) [v, l omega], so commanding p_l' = v_ref + kp (p_ref - p) gives (v, omega)
-  in closed form, exact for the kinematic unicycle (the offset point converges to the reference
-  shifted by l along the heading), and the env's rate limits do the rest. It needs no solver
-  and runs in microseconds; see the planner README section.
+- Differential drive: the paper tracks with an MPC (2 s horizon at 10 Hz), `planner.mpc`. Here
+  is the alternative without a solver (and the MPC's fallback), the point-offset
+  feedback-linearising law: a point a distance `l` ahead of the axle moves with
+  p_l' = R(theta) [v, l omega], so commanding p_l' = v_ref + kp (p_ref - p) gives (v, omega) in
+  closed form, exact for the kinematic unicycle (the offset point converges to the reference
+  shifted by l along the heading); the env's rate limits do the rest. `benchmarks/tracking.py`
+  compares the two.
 """
 
 from __future__ import annotations

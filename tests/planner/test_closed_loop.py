@@ -4,7 +4,8 @@ The seeds were picked once by hand from 0-9 and are fixed: no seed
 search at test time. Eight Fireflies need longer than the default 1000 cycles (40 s): on seeds
 0-7 every robot arrived after 1107-1445 cycles, while at 1000 cycles two of them were still
 waiting their turn in the junction. Four Turtlebots on the small intersection: all arrived on
-seeds 0, 2, 4, 6, 8 of 0-9 (one or two robots timed out at 2500 cycles on the others).
+seeds 0, 2, 4, 6, 8 of 0-9 with the offset-point tracker (one or two robots timed out at 2500
+cycles on the others); seed 8 is kept for both trackers.
 """
 
 from __future__ import annotations
@@ -17,9 +18,10 @@ from planner import PlannerConfig, make_policies
 pytestmark = pytest.mark.slow
 
 
-def run(seed: int, **env_kwargs) -> tuple[mrenv.MultiRobotEnv, mrenv.EpisodeResult]:
+def run(seed: int, cfg: PlannerConfig | None = None, **env_kwargs
+        ) -> tuple[mrenv.MultiRobotEnv, mrenv.EpisodeResult]:
     env = mrenv.parallel_env("intersection", **env_kwargs)
-    result = mrenv.rollout(env, make_policies(env, PlannerConfig.best()), seed=seed)
+    result = mrenv.rollout(env, make_policies(env, cfg or PlannerConfig.best()), seed=seed)
     return env, result
 
 
@@ -39,6 +41,8 @@ def test_intersection_8_holonomic() -> None:
     check(*run(7, num_robots=8, max_cycles=2000))
 
 
-def test_intersection_4_diff_drive() -> None:
-    check(*run(8, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
+@pytest.mark.parametrize("tracker", ["mpc", "offset"])
+def test_intersection_4_diff_drive(tracker: str) -> None:
+    cfg = PlannerConfig.best().replace(dd_tracker=tracker)
+    check(*run(8, cfg, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
                max_cycles=2500))
