@@ -9,7 +9,8 @@
    has the same size in every row of the table and only the number of live peer faces changes),
    closed loop for `--steps` control steps per repeat (seed = repeat index). The first planning
    call of each robot (solver set-up) is left out. For 'proxsuite' and 'daqp', with the
-   `paper()` and `best()` presets (each with its backend replaced).
+   `paper()` and `best()` presets (each with its backend replaced), and `best()` without row
+   selection (every enabled row passed to the solver) as the reference for it.
 2. Closed-loop real-time factor: simulated seconds / wall seconds of `mrenv.rollout` on
    intersection with 8 and 16 robots at 25 Hz, env and all planners in this one process
    (one core), `--rtf-steps` control steps, both presets with their own backends.
@@ -33,7 +34,12 @@ import mrenv  # noqa: E402
 from planner import PlannerConfig, make_policies  # noqa: E402
 
 NEIGHBOURS = (1, 3, 7, 15)
-PRESETS = ("paper", "best")
+PRESETS = {
+    "paper": PlannerConfig.paper,
+    "best": PlannerConfig.best,
+    # the reference for row selection (planner.row_selection), measured in the same run
+    "best, all rows": lambda: PlannerConfig.best().replace(row_selection=False),
+}
 BACKENDS = ("proxsuite", "daqp")
 
 
@@ -98,9 +104,9 @@ def main() -> None:
     print("| preset | backend | neighbours | total median | total p95 | solve median | "
           "solve p95 | fallback % |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
-    for preset in PRESETS:
+    for preset, make in PRESETS.items():
         for backend in BACKENDS:
-            cfg = getattr(PlannerConfig, preset)().replace(backend=backend)
+            cfg = make().replace(backend=backend)
             for k in args.neighbours:
                 r = replanning_times(cfg, k, args.steps, args.repeats)
                 print(f"| {preset} | {backend} | {k} ({r['peers']:.0f} heard) | "
@@ -112,8 +118,8 @@ def main() -> None:
     print("| preset (backend) | robots | RTF (sim s / wall s) | ms per env step | "
           "planner ms per robot | mean robots active |")
     print("|---|---:|---:|---:|---:|---:|")
-    for preset in PRESETS:
-        cfg = getattr(PlannerConfig, preset)()
+    for preset in ("paper", "best"):
+        cfg = PRESETS[preset]()
         for n in (8, 16):
             r = real_time_factor(cfg, n, args.rtf_steps)
             print(f"| {preset} ({cfg.backend}) | {n} | {r['rtf']:.2f} | {r['ms_per_step']:.1f} | "

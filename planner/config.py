@@ -41,6 +41,11 @@ class PlannerConfig:
     `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
     'soft' penalises them with `q_waypoint` instead.
 
+    `row_selection`: solve on the rows that can be active and check the rest (exact, see
+    `planner.row_selection`): a one-sided row (a polytope face) starts in the working set when
+    its slack at the previous plan is below `row_keep_distance` (m), a two-sided one (a limit)
+    when it uses more than half its range.
+
     Fallback ladder when the QP fails: follow the previous plan for at most `hold_time` (with
     `check_previous`, only while it still lies in the current safe regions), then re-solve with
     the derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours).
@@ -78,6 +83,8 @@ class PlannerConfig:
     split_jump: float = 0.3
     max_cluster_length: float = 0.0
     backend: str = "proxsuite"
+    row_selection: bool = False
+    row_keep_distance: float = 0.3
     hold_time: float = 0.4
     check_previous: bool = False
     deadlock_time: float = 0.0
@@ -111,7 +118,7 @@ class PlannerConfig:
             raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
         for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel",
                     "q_obs", "q_waypoint", "obstacle_threshold", "safety_margin", "hold_time",
-                    "kp", "kd", "split_jump", "max_cluster_length"):
+                    "kp", "kd", "split_jump", "max_cluster_length", "row_keep_distance"):
             check_non_negative("PlannerConfig", key, getattr(self, key))
         check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PlannerConfig",
               "max_circles", self.max_circles, "an int >= 0")
@@ -145,12 +152,12 @@ class PlannerConfig:
         range jumps and into short pieces, obstacles also as hyperplane constraints, the
         octagon speed limit (a true norm bound), soft waypoints, the previous plan followed
         only while still safe, a right-hand rule against deadlocks, the initial acceleration
-        taken from the previous plan, and the daqp backend (faster and, on the QPs recorded
-        from the planner, more reliable than proxsuite)."""
+        taken from the previous plan, the daqp backend (faster and, on the QPs recorded
+        from the planner, more reliable than proxsuite) and row selection (exact, faster)."""
         return cls(region_mode="buffered", split_jump=0.3, max_cluster_length=0.6,
                    obstacle_hyperplanes=True, limit_norm="octagon", waypoint_mode="soft",
                    check_previous=True, deadlock_time=1.0, initial_acceleration="plan",
-                   backend="daqp")
+                   backend="daqp", row_selection=True)
 
     def replace(self, **changes: Any) -> PlannerConfig:
         return dataclasses.replace(self, **changes)

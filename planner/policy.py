@@ -33,6 +33,7 @@ from planner.perception import scan_to_circles
 from planner.polynomial import PolynomialBasis
 from planner.prediction import peer_radius, predict_peers
 from planner.qp import QPResult, QPStatus, make_backend
+from planner.row_selection import RowSelectingSolver
 from planner.safe_region import safe_polytopes
 from planner.tracking import brake_action, diff_drive_action, holonomic_action
 
@@ -51,6 +52,8 @@ class PlanStats:
     primal_residual: float = math.inf
     num_peers: int = 0
     num_circles: int = 0
+    qp_rows: int = 0  # rows passed to the backend in the last solve (all enabled ones, or the
+    #                   working set with row selection)
     tracker: str = "pd"  # 'pd', 'mpc', 'offset' (also the MPC's fallback) or 'brake'
     tracker_time_s: float = 0.0
     tracking_error: float = math.nan  # |p - previous plan at now| (m)
@@ -149,7 +152,8 @@ class QPPlanner:
         self._N = vt[rank:].T  # (nv, nz) null-space basis
         self._A_pinv = np.linalg.pinv(A_eq)
         self.nz = self._N.shape[1]
-        self.backend = make_backend(cfg.backend, self.nz, self._n_rows)
+        self.backend = (RowSelectingSolver(cfg.backend, self.nz, self._n_rows)
+                        if cfg.row_selection else make_backend(cfg.backend, self.nz, self._n_rows))
         self.mpc = (UnicycleMPC(cfg.mpc_horizon, cfg.mpc_step, cfg.backend)
                     if cfg.dd_tracker == "mpc" else None)
         self._mpc_time = -math.inf
@@ -219,7 +223,7 @@ class QPPlanner:
         A_eq, b_eq = self._equalities(p, v0, a)
 
         stats.num_peers, stats.num_circles = int(present.sum()), len(cradii)
-        res = self._solve(H, g, C, l, u, b_eq)
+        res = self._solve(H, g, C, l, u, b_eq, prev, stats)
         coeffs = self._accept(res, stats)
         if coeffs is None:
             coeffs = self._fallback(prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq)
@@ -380,7 +384,7 @@ class QPPlanner:
         Ce, le, _ = self._eq_extra
         return np.vstack((C0, Ce)), np.concatenate((l0, le))
 
-    def _solve(self, H, g, C, l, u, b_eq) -> QPResult:
+    def _solve(self, H, g, C, l, u, b_eq, prev, stats) -> QPResult:
         """Eq. 22 in the null space of the equalities: D = D_p + N z."""
         d_p = self._A_pinv @ b_eq
         N = self._N
@@ -388,10 +392,29 @@ class QPPlanner:
         gz = N.T @ (H @ d_p + g)
         Cz = C @ N
         off = C @ d_p
-        res = self.backend.solve(0.5 * (Hz + Hz.T), gz, Cz, l - off, u - off)
+        lz, uz = l - off, u - off
+        if self.cfg.row_selection:
+            res = self.backend.solve(0.5 * (Hz + Hz.T), gz, Cz, lz, uz, self._keep(C, l, u, prev))
+            stats.qp_rows = self.backend.last_rows
+        else:
+            res = self.backend.solve(0.5 * (Hz + Hz.T), gz, Cz, lz, uz)
+            stats.qp_rows = int(np.count_nonzero((l > -np.inf) | (u < np.inf)))
         if res.x is not None:
             res.x = d_p + N @ res.x
         return res
+
+    def _keep(self, C, l, u, prev) -> np.ndarray:
+        """Initial working set of row selection: every row without a previous plan; else
+        one-sided rows with slack below `row_keep_distance` at the previous plan, two-sided rows
+        beyond half their range, and equalities."""
+        if prev is None:
+            return np.ones(len(l), dtype=bool)
+        with np.errstate(invalid="ignore"):
+            Cx = C @ prev
+            slack = np.minimum(u - Cx, Cx - l)
+            two_sided = np.isfinite(l) & np.isfinite(u)
+            margin = np.where(two_sided, 0.25 * (u - l), self.cfg.row_keep_distance)
+            return (slack < margin) | (two_sided & (u <= l))
 
     def _accept(self, res: QPResult, stats: PlanStats) -> np.ndarray | None:
         stats.status = res.status.value
@@ -411,7 +434,7 @@ class QPPlanner:
             stats.fallback = "previous"
             return prev
         C, l, u = self._rows(o, A, b, vmax, amax, cfg.relax_factor)
-        res = self._solve(H, g, C, l, u, b_eq)
+        res = self._solve(H, g, C, l, u, b_eq, prev, stats)
         x = self._accept(res, stats)
         if x is not None:
             stats.fallback = "relaxed"

@@ -366,7 +366,7 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
     diff = {k for k in PlannerConfig.keys() if getattr(paper, k) != getattr(best, k)}
     assert diff == {"region_mode", "split_jump", "max_cluster_length", "obstacle_hyperplanes",
                     "limit_norm", "waypoint_mode", "check_previous", "deadlock_time",
-                    "initial_acceleration", "backend"}
+                    "initial_acceleration", "backend", "row_selection"}
     # the paper's numbers and method (paper() docstring)
     assert (paper.horizon, paper.tau, paper.obstacle_threshold) == (3.0, 0.1, 0.75)
     assert paper.basis == "polynomial" and paper.region_mode == "supporting"
@@ -379,5 +379,6 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
     assert best.limit_norm == "octagon" and best.waypoint_mode == "soft"
     assert best.check_previous and best.deadlock_time > 0
     assert best.initial_acceleration == "plan" and best.backend == "daqp"
+    assert best.row_selection and not paper.row_selection
     assert best.split_jump == 0.3 and best.max_cluster_length == 0.6
     assert paper.degree == 5 and paper.num_samples == 30
