@@ -12,6 +12,11 @@ import mrenv
 H = 0.01  # substep: dt 0.04 / 4 substeps
 
 
+
+def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z of the 2-D cross product (np.cross on 2-vectors is deprecated in NumPy 2)."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
 def open_space(robot, max_cycles=200, **extra):
     """One robot at (2, 0) facing -x in circle_swap with 10 m of margin: nothing in reach."""
     env = mrenv.parallel_env("circle_swap", num_robots=1, margin=10.0, robot=robot,
@@ -103,7 +108,7 @@ def test_diff_drive_ramps_then_drives_a_circle(robot, action):
         # the body moves along its heading (no sideways slip): within one substep's turn
         if speed > 1e-6:
             h = np.array([math.cos(env.heading[0]), math.sin(env.heading[0])])
-            assert abs(np.cross(h, env.vel[0] / speed)) <= abs(w_cmd) * H + 1e-9
+            assert abs(cross2(h, env.vel[0] / speed)) <= abs(w_cmd) * H + 1e-9
             assert np.dot(h, env.vel[0]) * np.sign(v_cmd) > 0
         # reported acceleration is the finite difference of velocity
         np.testing.assert_allclose(env.acc[0], (env.vel[0] - vel[-1]) / dt, atol=1e-9)
@@ -121,7 +126,7 @@ def test_diff_drive_ramps_then_drives_a_circle(robot, action):
     np.testing.assert_allclose(np.hypot(steady[:, 0] - cx, steady[:, 1] - cy), radius, atol=1e-6)
     # the turn is to the left for omega > 0 (counter-clockwise) and to the right otherwise
     rel = steady - [cx, cy]
-    turn = np.cross(rel[:-1], rel[1:])
+    turn = cross2(rel[:-1], rel[1:])
     assert (np.sign(turn) == np.sign(w_cmd * np.sign(v_cmd))).all()
 
 
