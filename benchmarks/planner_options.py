@@ -1,0 +1,132 @@
+"""Planner options compared: `PlannerConfig.best()` against best() with one option changed.
+
+    .venv/bin/python benchmarks/planner_options.py [--seeds 5] [--robots 4 8] [--workers 2]
+
+Aerial team (`asctec_firefly`) on the default intersection, `--max-cycles` (2000) control
+steps, the same seeds for every variant. Each variant is best() with one field set back to the
+paper's choice (or, for 'bezier', the piecewise Bezier basis with safety on the control points).
+Per variant: success rate, robot-robot and robot-static contacts, mean lateness, mean episode
+length, median time per replanning, the share of cycles that used a fallback, and the
+between-sample safety of the plans: every accepted plan is evaluated every 10 ms over its
+horizon and checked against the polytope of the nearest sample time; reported are the share of
+plans that leave it between samples and the deepest excursion (mm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from multiprocessing import get_context
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+VARIANTS: dict[str, dict] = {
+    "best": {},
+    "bezier (control points)": {"basis": "bezier"},
+    "supporting regions": {"region_mode": "supporting"},
+    "no cluster splitting": {"split_jump": 1e9, "max_cluster_length": 0.0},
+    "no obstacle hyperplanes": {"obstacle_hyperplanes": False},
+    "box limits": {"limit_norm": "box"},
+    "waypoint equalities": {"waypoint_mode": "equality"},
+    "previous plan unchecked": {"check_previous": False},
+    "no right-hand rule": {"deadlock_time": 0.0},
+    "measured acceleration": {"initial_acceleration": "measured"},
+    "proxsuite backend": {"backend": "proxsuite"},
+}
+FINE_STEP = 0.01
+
+
+def excursion(pol) -> float:
+    """Deepest exit (m) of the last plan from its polytopes between samples (0 if none)."""
+    plan = pol.last_plan
+    A, b = plan.polytopes
+    ts = pol.ts
+    fine = np.arange(FINE_STEP, ts[-1] + 1e-9, FINE_STEP)
+    nearest = np.abs(fine[:, None] - ts[None, :]).argmin(axis=1)
+    pts = pol.basis.evaluate(plan.coeffs, fine)
+    with np.errstate(invalid="ignore"):
+        over = np.einsum("sfa,sa->sf", A[nearest], pts) - b[nearest]
+    over = over[np.isfinite(over)]
+    return max(0.0, float(over.max(initial=0.0)))
+
+
+def episode(task: tuple) -> dict:
+    import mrenv
+    from planner import PlannerConfig, make_policies
+
+    name, n, seed, max_cycles = task
+    env = mrenv.parallel_env("intersection", num_robots=n, robot="asctec_firefly",
+                             max_cycles=max_cycles)
+    pols = make_policies(env, PlannerConfig.best().replace(**VARIANTS[name]))
+    times, fallbacks, exits, plans = [], 0, [], 0
+
+    class Recorder:  # a Policy that records its planner's stats after each act
+        def __init__(self, pol):
+            self.pol = pol
+
+        def reset(self, seed=None):
+            self.pol.reset(seed)
+
+        def act(self, o):
+            nonlocal fallbacks, plans
+            action = self.pol.act(o)
+            st = self.pol.last_plan.stats
+            times.append(st.total_time_s)
+            fallbacks += st.fallback != "none"
+            if st.fallback == "none":
+                plans += 1
+                exits.append(excursion(self.pol))
+            return action
+
+    res = mrenv.rollout(env, {a: Recorder(p) for a, p in pols.items()}, seed=seed)
+    late = [x for r in res.robots for x in r.lateness if np.isfinite(x)]
+    return {"variant": name, "n": n, "seed": seed,
+            "success": sum(r.success for r in res.robots),
+            "robot_collisions": res.robot_collisions, "static_collisions": res.static_collisions,
+            "late": late, "steps": res.steps, "times": times, "fallbacks": fallbacks,
+            "cycles": len(times), "exits": exits}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--robots", type=int, nargs="+", default=[4, 8])
+    ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    ap.add_argument("--max-cycles", type=int, default=2000)
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    tasks = [(v, n, s, args.max_cycles) for n in sorted(args.robots, reverse=True)
+             for v in args.variants for s in range(args.seeds)]
+    t0 = time.perf_counter()
+    with get_context("fork").Pool(args.workers, maxtasksperchild=10) as pool:
+        rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
+    print(f"\nintersection, asctec_firefly, seeds 0..{args.seeds - 1}, max_cycles "
+          f"{args.max_cycles}; {len(rows)} episodes in {time.perf_counter() - t0:.0f} s")
+    print("| variant | N | success | robot-robot | robot-static | lateness mean (s) | "
+          "steps mean | replanning median (ms) | fallback % | plans leaving between "
+          "samples | deepest (mm) |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for n in sorted(args.robots):
+        for v in args.variants:
+            rs = [r for r in rows if r["variant"] == v and r["n"] == n]
+            late = [x for r in rs for x in r["late"]]
+            tt = 1e3 * np.array([x for r in rs for x in r["times"]])
+            ex = np.array([x for r in rs for x in r["exits"]])
+            cycles = sum(r["cycles"] for r in rs)
+            print(f"| {v} | {n} | {sum(r['success'] for r in rs) / (n * len(rs)):.1%} | "
+                  f"{sum(r['robot_collisions'] for r in rs)} | "
+                  f"{sum(r['static_collisions'] for r in rs)} | "
+                  f"{np.mean(late) if late else float('nan'):.1f} | "
+                  f"{np.mean([r['steps'] for r in rs]):.0f} | {np.median(tt):.2f} | "
+                  f"{100 * sum(r['fallbacks'] for r in rs) / max(cycles, 1):.1f} | "
+                  f"{np.mean(ex > 1e-6) if ex.size else float('nan'):.1%} | "
+                  f"{1e3 * ex.max(initial=0.0):.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
