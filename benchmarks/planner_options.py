@@ -8,7 +8,8 @@ paper's choice (or, for 'bezier', the piecewise Bezier basis with safety on the 
 Per variant: success rate, robot-robot and robot-static contacts, mean lateness, mean episode
 length, median time per replanning, the share of cycles that used a fallback, and the
 between-sample safety of the plans: every accepted plan is evaluated every 10 ms over its
-horizon and checked against the polytope of the nearest sample time; reported are the share of
+horizon and checked against the polytope of the next sample time (for t in (t_{s-1}, t_s] the
+polytope of t_s; with Bezier that is the polytope of t's own segment); reported are the share of
 plans that leave it between samples and the deepest excursion (mm).
 """
 
@@ -29,6 +30,7 @@ VARIANTS: dict[str, dict] = {
     "best": {},
     "bezier (control points)": {"basis": "bezier"},
     "supporting regions": {"region_mode": "supporting"},
+    "supporting regions, bezier": {"region_mode": "supporting", "basis": "bezier"},
     "no cluster splitting": {"split_jump": 1e9, "max_cluster_length": 0.0},
     "no obstacle hyperplanes": {"obstacle_hyperplanes": False},
     "box limits": {"limit_norm": "box"},
@@ -47,10 +49,10 @@ def excursion(pol) -> float:
     A, b = plan.polytopes
     ts = pol.ts
     fine = np.arange(FINE_STEP, ts[-1] + 1e-9, FINE_STEP)
-    nearest = np.abs(fine[:, None] - ts[None, :]).argmin(axis=1)
+    nxt = np.minimum(np.searchsorted(ts, fine - 1e-9), len(ts) - 1)  # t in (t_{s-1}, t_s] -> s
     pts = pol.basis.evaluate(plan.coeffs, fine)
     with np.errstate(invalid="ignore"):
-        over = np.einsum("sfa,sa->sf", A[nearest], pts) - b[nearest]
+        over = np.einsum("sfa,sa->sf", A[nxt], pts) - b[nxt]
     over = over[np.isfinite(over)]
     return max(0.0, float(over.max(initial=0.0)))
 

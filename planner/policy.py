@@ -34,7 +34,7 @@ from planner.polynomial import PolynomialBasis
 from planner.prediction import peer_radius, predict_peers
 from planner.qp import QPResult, QPStatus, make_backend
 from planner.row_selection import RowSelectingSolver
-from planner.safe_region import safe_polytopes
+from planner.safe_region import safe_polytopes, segment_polytopes
 from planner.tracking import brake_action, diff_drive_action, holonomic_action
 
 FALLBACKS = ("none", "previous", "relaxed", "brake")
@@ -129,15 +129,22 @@ class QPPlanner:
             self._eq_extra = K.empty_block(self.basis)
         self._limit_rows = K.derivative_limits(self.basis, self.ts, 1.0, 1.0, cfg.limit_norm)[0]
         n_wp = 2 * layout.num_waypoints if cfg.waypoint_mode == "equality" else 0
-        self._on_control_points = cfg.basis == "bezier" and cfg.region_mode == "buffered"
+        self._on_control_points = cfg.basis == "bezier"
         if self._on_control_points:
             # Safety on the control points: by the convex hull property each whole segment then
             # lies in its polytope, between samples too (the paper's future work). Buffered
-            # regions are the same polytope at every sample, so one per segment is exact; with
-            # per-sample (supporting) regions the Bezier basis is constrained at the samples.
+            # regions are the same polytope at every sample, so one per segment is exact;
+            # per-sample (supporting) regions become one swept polytope per segment
+            # (`segment_polytopes`), used at every sample of that segment.
             h = cfg.horizon / cfg.bezier_segments
             mids = h * (np.arange(cfg.bezier_segments) + 0.5)
             self._seg_sample = np.abs(self.ts[None, :] - mids[:, None]).argmin(axis=1)
+            eps = 1e-9 * cfg.horizon
+            self._segments = [
+                (int(k), np.flatnonzero((self.ts >= j * h - eps) & (self.ts <= (j + 1) * h + eps)))
+                for j, k in enumerate(self._seg_sample)]
+            self._sample_segment = np.minimum((self.ts - eps) // h, cfg.bezier_segments - 1
+                                              ).astype(int)
             region_rows = cfg.bezier_segments * (cfg.degree + 1) * self.faces
         else:
             region_rows = self.ts.size * self.faces
@@ -275,6 +282,9 @@ class QPPlanner:
         if buffered:  # the same polytope at every sample time
             S = len(self.ts)
             A, b = np.repeat(A, S, axis=0), np.repeat(b, S, axis=0)
+        elif self._on_control_points:  # one swept polytope per Bezier segment
+            A, b = segment_polytopes(A, b, pred, radii, present, r_ego, self._segments, p)
+            A, b = A[self._sample_segment], b[self._sample_segment]
         return A, b
 
     def _target(self, o) -> tuple[np.ndarray, bool, list[tuple[np.ndarray, float]]]:

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MODES", "SafeRegionInfo", "contains", "safe_polytopes"]
+__all__ = ["MODES", "SafeRegionInfo", "contains", "safe_polytopes", "segment_polytopes"]
 
 MODES = ("supporting", "buffered")
 _BOX = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -160,6 +160,47 @@ def safe_polytopes(
     if return_info:
         return A, b, SafeRegionInfo(relaxed=relaxed, degenerate=degenerate)
     return A, b
+
+
+def segment_polytopes(
+    A: np.ndarray,
+    b: np.ndarray,
+    peer_centers: np.ndarray,
+    peer_radii: np.ndarray,
+    peer_mask: np.ndarray,
+    ego_radius: float,
+    segments: list[tuple[int, np.ndarray]],
+    current: np.ndarray,
+    feasibility_margin: float = 1e-3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One polytope per time segment from per-sample supporting ones (for Bezier control points).
+
+    ``A (S, F, 2)``, ``b (S, F)`` from :func:`safe_polytopes` (peer faces first);
+    ``peer_centers (K, S, 2)``, ``peer_radii (K,)``, ``peer_mask (K,)`` as given to it;
+    ``segments`` a list of ``(middle sample, sample indices)``. Each peer face of segment j takes
+    the normal n of its middle sample and the offset ``min_s n^T c(t_s) - r - r_e`` over the
+    segment's samples: the plane then separates the ego from the inflated peer at every one of
+    them (a swept supporting plane), so a segment whose control points satisfy it keeps clear of
+    the peer over the whole segment (exactly so where the prediction is piecewise linear between
+    samples). Obstacle and box faces (static) keep the middle sample's plane. A plane that would
+    cut off ``current`` is moved back to pass ``feasibility_margin`` beyond it, as in
+    :func:`safe_polytopes`. Returns ``A (J, F, 2)``, ``b (J, F)``.
+    """
+    K = peer_centers.shape[0] if peer_centers.size else 0
+    mids = np.array([k for k, _ in segments])
+    As, bs = A[mids].copy(), b[mids].copy()
+    if K == 0:
+        return As, bs
+    r_sum = np.asarray(peer_radii, dtype=np.float64).reshape(K) + ego_radius
+    ok = np.asarray(peer_mask, dtype=bool).reshape(K)
+    for j, (k, idx) in enumerate(segments):
+        n = A[k, :K]  # (K, 2)
+        c = peer_centers[:, idx]  # (K, I, 2)
+        off = np.einsum("ka,kia->ki", n, c).min(axis=1) - r_sum
+        off = np.maximum(off, n @ current + feasibility_margin)
+        live = ok & np.isfinite(b[k, :K]) & np.isfinite(c).all(axis=(1, 2))
+        bs[j, :K] = np.where(live, off, bs[j, :K])
+    return As, bs
 
 
 def contains(A: np.ndarray, b: np.ndarray, x: np.ndarray, tol: float = 1e-9) -> bool:

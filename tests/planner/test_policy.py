@@ -326,6 +326,28 @@ def test_backends_and_bases_plan_feasibly(backend: str, basis: str) -> None:
     assert plan.positions[-1, 0] > 1.0  # it heads for the goal
 
 
+@pytest.mark.parametrize("mode", ["supporting", "buffered"])
+def test_bezier_plans_stay_in_their_regions_between_samples(mode: str) -> None:
+    """Safety on the control points: the plan evaluated every 5 ms stays inside the polytope
+    of its segment (a sampled polynomial may leave it between samples)."""
+    cfg = PlannerConfig.best().replace(basis="bezier", region_mode=mode)
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, cfg)
+    planner.act(make_obs(layout, vel=(0.5, 0.0), goal=(6.0, 0.0),
+                         peers=[(3.0, 0.4, -0.5, 0.0), (2.0, -1.5, 0.0, 0.4)]))
+    plan = planner.last_plan
+    assert plan.stats.fallback == "none"
+    A, b = plan.polytopes
+    fine = np.arange(0.005, cfg.horizon, 0.005)
+    seg = np.minimum(np.searchsorted(planner.ts, fine - 1e-9), len(planner.ts) - 1)
+    pts = planner.basis.evaluate(plan.coeffs, fine)
+    assert np.all(np.einsum("sfa,sa->sf", A[seg], pts) <= b[seg] + 1e-6)
+    # one polytope per segment, the same at each of its samples
+    for j in range(cfg.bezier_segments):
+        same = planner._sample_segment == j
+        assert np.all(A[same] == A[same][0]) and np.all(b[same] == b[same][0])
+
+
 def test_backends_agree() -> None:
     layout = standalone_layout()
     obs = make_obs(layout, vel=(0.5, 0.2), goal=(5.0, 1.0), peers=[(2.5, -0.2, -0.3, 0.0)])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.safe_region import MODES, contains, safe_polytopes
+from planner.safe_region import MODES, contains, safe_polytopes, segment_polytopes
 
 R_E = 0.3
 
@@ -168,3 +168,34 @@ def test_peer_on_the_reference_point_takes_the_normal_from_the_current_position(
 def test_unknown_mode():
     with pytest.raises(ValueError, match="supporting"):
         safe_polytopes(np.zeros((1, 2)), 0.1, np.zeros((0, 1, 2)), np.zeros(0), mode="voronoi")
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_segment_polytopes_clear_the_peer_at_every_sample_of_the_segment(seed):
+    ref, centers, radii = scene(seed, S=6)
+    A, b = safe_polytopes(ref, R_E, centers, radii, mode="supporting", reach=None)
+    segments = [(1, np.array([0, 1, 2])), (4, np.array([2, 3, 4, 5]))]
+    cur = ref[0] - [0.05, 0.0]
+    As, bs = segment_polytopes(A, b, centers, radii, np.ones(len(radii), bool), R_E, segments,
+                               cur)
+    assert As.shape == (2,) + A.shape[1:] and bs.shape == (2, A.shape[1])
+    for j, (k, idx) in enumerate(segments):
+        np.testing.assert_array_equal(As[j], A[k])  # the middle sample's normals
+        assert np.all(bs[j] <= b[k] + 1e-12)  # never larger than the middle sample's region
+        for s in idx:
+            for i in range(len(radii)):
+                pts = disc_boundary(centers[i, s], radii[i] + R_E)
+                assert np.all(pts @ As[j, i] >= bs[j, i] - 1e-9), (j, s, i)
+        assert contains(As[j], bs[j], cur)
+
+
+def test_segment_polytopes_keep_the_current_position_inside():
+    # a peer coming straight at the ego: the swept plane would pass behind it
+    t = np.linspace(0.1, 0.6, 6)
+    ref = np.zeros((6, 2))
+    centers = np.column_stack((2.0 - 3.0 * t, np.zeros(6)))[None]  # reaches x = 0.2
+    A, b = safe_polytopes(ref, R_E, centers, [0.3], mode="supporting", reach=None)
+    As, bs = segment_polytopes(A, b, centers, [0.3], np.ones(1, bool), R_E,
+                               [(2, np.arange(6))], np.zeros(2), feasibility_margin=1e-3)
+    assert bs[0, 0] == pytest.approx(1e-3)  # moved back to just beyond the current position
+    assert contains(As[0], bs[0], np.zeros(2))
