@@ -122,7 +122,9 @@ def obstacle_cost(
     """
     n_vars = 2 * basis.m
     centers = np.asarray(centers, dtype=float).reshape(-1, 2)
-    radii = np.broadcast_to(np.asarray(radii, dtype=float), (centers.shape[0],))
+    radii = np.asarray(radii, dtype=float)
+    if radii.shape != (centers.shape[0],):  # a scalar for all (np.broadcast_to is slow)
+        radii = np.full(centers.shape[0], float(radii))
     ts = as_times(sample_times)
     if centers.shape[0] == 0 or ts.shape[0] == 0 or q_obs == 0.0:
         return np.zeros((n_vars, n_vars)), np.zeros(n_vars)
@@ -178,7 +180,9 @@ def obstacle_potential(
     """The exact ``J(D)`` that :func:`obstacle_cost` models (speed, weights and active set
     frozen at ``prev_coeffs``).  For diagnostics and tests; not used in the planning loop."""
     centers = np.asarray(centers, dtype=float).reshape(-1, 2)
-    radii = np.broadcast_to(np.asarray(radii, dtype=float), (centers.shape[0],))
+    radii = np.asarray(radii, dtype=float)
+    if radii.shape != (centers.shape[0],):  # a scalar for all (np.broadcast_to is slow)
+        radii = np.full(centers.shape[0], float(radii))
     ts = as_times(sample_times)
     if centers.shape[0] == 0 or ts.shape[0] == 0:
         return 0.0

@@ -153,11 +153,16 @@ class QPPlanner:
         # them once, D = D_p(b) + N z, and solve the QP in z. It is smaller and, unlike the full
         # problem (Hessian eigenvalues from 1e-9 to 1e2: p, v coefficients carry no curvature),
         # well conditioned; proxsuite called feasible full problems infeasible.
-        A_eq = self._equalities(np.zeros(2), np.zeros(2), np.zeros(2))[0]  # constant matrix
+        A_eq = self._equality_matrix()
         _, sv, vt = np.linalg.svd(A_eq)
         rank = int(np.sum(sv > 1e-10 * sv[0]))
         self._N = vt[rank:].T  # (nv, nz) null-space basis
         self._A_pinv = np.linalg.pinv(A_eq)
+        self._A_eq = A_eq
+        self._n_state = A_eq.shape[0] - self._eq_extra[0].shape[0]  # 2 per pinned derivative
+        # tracking rows (holonomic): p and v now, a mid-period
+        self._R_track = np.vstack((self.basis.rows([0.0], 0), self.basis.rows([0.0], 1),
+                                   self.basis.rows([0.5 * self.dt], 2)))
         self.nz = self._N.shape[1]
         self.backend = (RowSelectingSolver(cfg.backend, self.nz, self._n_rows)
                         if cfg.row_selection else make_backend(cfg.backend, self.nz, self._n_rows))
@@ -385,14 +390,17 @@ class QPPlanner:
         blocks.append((lim, -bound, bound))
         return K.stack_constraints(*blocks)
 
+    def _equality_matrix(self) -> np.ndarray:
+        """Initial state (eq. 22's x(t_1) = x_0) and the basis' own equalities: a constant
+        matrix. With `initial_acceleration='free'` only p and v are pinned."""
+        a0 = None if self.cfg.initial_acceleration == "free" else np.zeros(2)
+        C0 = K.initial_state(self.basis, np.zeros(2), np.zeros(2), a0)[0]
+        return np.vstack((C0, self._eq_extra[0]))
+
     def _equalities(self, p, v0, a0):
-        """Initial state (eq. 22's x(t_1) = x_0) and the basis' own equalities. With
-        `initial_acceleration='free'` only p and v are pinned."""
-        if self.cfg.initial_acceleration == "free":
-            a0 = None
-        C0, l0, _ = K.initial_state(self.basis, p, v0, a0)
-        Ce, le, _ = self._eq_extra
-        return np.vstack((C0, Ce)), np.concatenate((l0, le))
+        """The equality rows (matrix, right-hand side) for the state (p, v0, a0)."""
+        state = np.concatenate((p, v0, a0))[: self._n_state]
+        return self._A_eq, np.concatenate((state, self._eq_extra[1]))
 
     def _solve(self, H, g, C, l, u, b_eq, prev, stats) -> QPResult:
         """Eq. 22 in the null space of the equalities: D = D_p + N z."""
@@ -481,9 +489,7 @@ class QPPlanner:
             return diff_drive_action(p, heading, p_ref, v_ref, vmax, wmax, cfg.dd_lookahead,
                                      cfg.kp / 3.0)
         # state error against the plan now, feed-forward of its acceleration mid-period
-        p_ref = self.basis.evaluate(coeffs, [0.0], 0)[0]
-        v_ref = self.basis.evaluate(coeffs, [0.0], 1)[0]
-        a_ref = self.basis.evaluate(coeffs, [0.5 * self.dt], 2)[0]
+        p_ref, v_ref, a_ref = self._R_track @ coeffs.reshape(2, -1).T
         return holonomic_action(p, v, p_ref, v_ref, a_ref, amax, cfg.kp, cfg.kd)
 
     # --- drawing ------------------------------------------------------------------------------

@@ -123,7 +123,9 @@ def safe_polytopes(
     if peer_mask is None:
         mask = np.ones((K, S), dtype=bool)
     else:
-        mask = np.broadcast_to(np.asarray(peer_mask, dtype=bool).reshape(K, -1), (K, S))
+        mask = np.asarray(peer_mask, dtype=bool).reshape(K, -1)
+        if mask.shape[1] != S:  # np.broadcast_to costs ~20 us; a per-peer mask repeats
+            mask = np.repeat(mask, S, axis=1)
     circles = np.zeros((0, 3)) if obstacle_circles is None else np.asarray(obstacle_circles)
     circles = circles.reshape(-1, 3).astype(np.float64, copy=False)
     M = circles.shape[0]
@@ -148,7 +150,7 @@ def safe_polytopes(
         A[:, :K], b[:, :K], relaxed[:, :K], degenerate[:, :K] = n, off, rel, deg
     if M:
         ok = np.ones((S, M), dtype=bool)
-        centers = np.broadcast_to(circles[None, :, :2], (S, M, 2))
+        centers = np.repeat(circles[None, :, :2], S, axis=0)
         n, off, rel, deg = _planes(
             ref, centers, circles[None, :, 2], ok, ego_radius, "supporting", cur, margin, anchor
         )

@@ -23,12 +23,15 @@ def holonomic_action(
     max_accel: float, kp: float, kd: float,
 ) -> np.ndarray:
     """Normalised acceleration action in [-1, 1]^2 (norm <= 1)."""
-    a = a_ref + kp * (p_ref - p) + kd * (v_ref - v)
-    a = np.nan_to_num(a / max_accel, nan=0.0, posinf=0.0, neginf=0.0)
-    norm = math.hypot(a[0], a[1])
+    ax = float(a_ref[0] + kp * (p_ref[0] - p[0]) + kd * (v_ref[0] - v[0]))
+    ay = float(a_ref[1] + kp * (p_ref[1] - p[1]) + kd * (v_ref[1] - v[1]))
+    if not (max_accel > 0 and math.isfinite(ax) and math.isfinite(ay)):
+        return np.zeros(2, dtype=np.float32)
+    ax, ay = ax / max_accel, ay / max_accel
+    norm = math.hypot(ax, ay)
     if norm > 1.0:
-        a = a / norm
-    return a.astype(np.float32)
+        ax, ay = ax / norm, ay / norm
+    return np.array((ax, ay), dtype=np.float32)
 
 
 def diff_drive_action(
