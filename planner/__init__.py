@@ -7,6 +7,7 @@
 """
 
 from planner.config import PlannerConfig
+from planner.mpc import UnicycleMPC
 from planner.policy import Plan, PlanStats, QPPlanner, make_policies
 
-__all__ = ["Plan", "PlanStats", "PlannerConfig", "QPPlanner", "make_policies"]
+__all__ = ["Plan", "PlanStats", "PlannerConfig", "QPPlanner", "UnicycleMPC", "make_policies"]
