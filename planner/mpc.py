@@ -132,7 +132,7 @@ class UnicycleMPC:
                 j = self.cost(p, theta, v_meas, w_meas, p_ref, trial)
                 if j <= j_nom:
                     break
-            u_nom, j_nom = trial, min(j, j_nom)
+            u_nom, j_nom = trial, j  # the shortest step if none descends
         self._u_nom = u_nom
         return u_nom[0].copy(), res
 
