@@ -218,9 +218,16 @@ class QPPlanner:
         pred = predict_peers(peers[:, 1:3], peers[:, 3:5], peers[:, 5:7], peers[:, 10],
                              self._pred_ts, model=cfg.prediction)
 
-        # lidar -> obstacle circles (section IV)
+        # lidar -> obstacle circles (section IV), from the pose at scan time: a scan older than
+        # this cycle (lidar slower than planning, which the paper names as a cause of
+        # collisions) is placed by extrapolating the robot back over the scan's age
+        age = float(o["lidar_age"][0])
+        scan_p, scan_heading = p, heading
+        if age > 0.0:
+            scan_p = p - v * age
+            scan_heading = heading - float(o["omega"][0]) * age
         centers, cradii = scan_to_circles(
-            o["lidar"], self.ray_angles, self.lidar_range, p, heading,
+            o["lidar"], self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
             peer_positions=peers[present, 1:3], peer_radii=radii[present],
             max_circles=cfg.max_circles,

@@ -404,3 +404,40 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
     assert best.row_selection and not paper.row_selection
     assert best.split_jump == 0.3 and best.max_cluster_length == 0.6
     assert paper.degree == 5 and paper.num_samples == 30
+
+
+def ray_circle_ranges(angles: np.ndarray, origin, center, radius: float) -> np.ndarray:
+    """Exact lidar ranges from `origin` (heading 0) to one circle; RANGE where a ray misses."""
+    d = np.column_stack((np.cos(angles), np.sin(angles)))
+    oc = np.asarray(origin, float) - center
+    bq = d @ oc
+    disc = bq**2 - (oc @ oc - radius**2)
+    t = -bq - np.sqrt(np.maximum(disc, 0.0))
+    return np.where((disc > 0) & (t > 0) & (t < RANGE), t, RANGE)
+
+
+def test_an_old_scan_is_placed_from_the_pose_at_scan_time() -> None:
+    """Lidar slower than planning: the circles come from where the robot was at scan time
+    (back-extrapolated over `lidar_age` with its velocity and yaw rate), so they match a fresh
+    scan planned from that pose and not the ones placed from the current pose."""
+    layout = standalone_layout()
+    angles = np.asarray(layout.ray_angles)
+    center, radius = np.array([2.5, 0.8]), 0.4
+    lidar = ray_circle_ranges(angles, np.zeros(2), center, radius)
+    vel, omega, age = np.array([1.5, 0.0]), 0.5, 0.2
+
+    def circles(pos, heading, lidar_age):
+        obs = make_obs(layout, pos=pos, vel=vel, heading=heading, lidar=lidar)
+        o = layout.unpack(obs)
+        o["lidar_age"][:] = lidar_age
+        o["omega"][:] = omega
+        planner = QPPlanner("robot_0", layout, PlannerConfig.best())
+        planner.act(layout.pack(o))
+        return planner.last_plan.circles
+
+    fresh = circles(np.zeros(2), 0.0, 0.0)
+    old = circles(vel * age, omega * age, age)
+    assert len(fresh) >= 1
+    np.testing.assert_allclose(old, fresh, atol=1e-5)  # float32 observation
+    naive = circles(vel * age, omega * age, 0.0)  # the same scan placed from the pose now
+    assert np.abs(naive[:, :2] - fresh[:, :2]).max() > 0.2
