@@ -441,3 +441,28 @@ def test_an_old_scan_is_placed_from_the_pose_at_scan_time() -> None:
     np.testing.assert_allclose(old, fresh, atol=1e-5)  # float32 observation
     naive = circles(vel * age, omega * age, 0.0)  # the same scan placed from the pose now
     assert np.abs(naive[:, :2] - fresh[:, :2]).max() > 0.2
+
+
+def test_right_hand_rule_after_deadlock_time() -> None:
+    """A robot standing still for `deadlock_time` with its target far aims `deadlock_angle` to
+    the right of it for `deadlock_time`, then straight again; a moving one never turns."""
+    cfg = PlannerConfig.best()
+    planner = QPPlanner("robot_0", standalone_layout(), cfg)
+    p, tgt = np.zeros(2), np.array([4.0, 0.0])
+    still, moving = np.zeros(2), np.array([1.0, 0.0])
+    aims = {}
+    for k in range(60):
+        now = 0.04 * k
+        aims[k] = planner._escape(p, still, 2.0, tgt, now)
+    start = int(np.ceil(cfg.deadlock_time / 0.04 - 1e-9))
+    for k in range(start):
+        np.testing.assert_allclose(aims[k], tgt)
+    a = -cfg.deadlock_angle  # clockwise = to the right
+    right = 4.0 * np.array([math.cos(a), math.sin(a)])
+    np.testing.assert_allclose(aims[start], right, atol=1e-12)
+    np.testing.assert_allclose(aims[start + 20], right, atol=1e-12)  # held for deadlock_time
+    fresh = QPPlanner("robot_0", standalone_layout(), cfg)
+    for k in range(100):
+        np.testing.assert_allclose(fresh._escape(p, moving, 2.0, tgt, 0.04 * k), tgt)
+    off = QPPlanner("robot_0", standalone_layout(), cfg.replace(deadlock_time=0.0))
+    np.testing.assert_allclose(off._escape(p, still, 2.0, tgt, 100.0), tgt)
