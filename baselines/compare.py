@@ -50,17 +50,16 @@ class Job:
     record: bool = False
 
 
+QP_PRESETS = {"qp": "best", "qp_paper": "paper"}  # policy name -> PlannerConfig preset
+
+
 def _policies(name: str, env: Any) -> dict[str, Any]:
     from baselines import make_policy_factory
 
-    if name == "qp_paper":
+    if name in QP_PRESETS:
         from planner import PlannerConfig
 
-        return make_policy_factory("qp", env, config=PlannerConfig.paper())
-    if name == "qp":
-        from planner import PlannerConfig
-
-        return make_policy_factory("qp", env, config=PlannerConfig.best())
+        return make_policy_factory("qp", env, config=getattr(PlannerConfig, QP_PRESETS[name])())
     return make_policy_factory(name, env)
 
 

@@ -24,6 +24,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from common import Observed, outcome  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 VARIANTS: dict[str, dict] = {
@@ -64,34 +65,21 @@ def episode(task: tuple) -> dict:
     name, n, seed, max_cycles = task
     env = mrenv.parallel_env("intersection", num_robots=n, robot="asctec_firefly",
                              max_cycles=max_cycles)
-    pols = make_policies(env, PlannerConfig.best().replace(**VARIANTS[name]))
-    times, fallbacks, exits, plans = [], 0, [], 0
+    times, fallbacks, exits = [], 0, []
 
-    class Recorder:  # a Policy that records its planner's stats after each act
-        def __init__(self, pol):
-            self.pol = pol
+    def after(pol, obs):
+        nonlocal fallbacks
+        st = pol.last_plan.stats
+        times.append(st.total_time_s)
+        fallbacks += st.fallback != "none"
+        if st.fallback == "none":
+            exits.append(excursion(pol))
 
-        def reset(self, seed=None):
-            self.pol.reset(seed)
-
-        def act(self, o):
-            nonlocal fallbacks, plans
-            action = self.pol.act(o)
-            st = self.pol.last_plan.stats
-            times.append(st.total_time_s)
-            fallbacks += st.fallback != "none"
-            if st.fallback == "none":
-                plans += 1
-                exits.append(excursion(self.pol))
-            return action
-
-    res = mrenv.rollout(env, {a: Recorder(p) for a, p in pols.items()}, seed=seed)
-    late = [x for r in res.robots for x in r.lateness if np.isfinite(x)]
-    return {"variant": name, "n": n, "seed": seed,
-            "success": sum(r.success for r in res.robots),
-            "robot_collisions": res.robot_collisions, "static_collisions": res.static_collisions,
-            "late": late, "steps": res.steps, "times": times, "fallbacks": fallbacks,
-            "cycles": len(times), "exits": exits}
+    cfg = PlannerConfig.best().replace(**VARIANTS[name])
+    pols = {a: Observed(p, after) for a, p in make_policies(env, cfg).items()}
+    res = mrenv.rollout(env, pols, seed=seed)
+    return {"variant": name, "n": n, "seed": seed, **outcome(res), "times": times,
+            "fallbacks": fallbacks, "cycles": len(times), "exits": exits}
 
 
 def main() -> None:

@@ -36,10 +36,10 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from common import GROUND_GEOMETRY  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 PRESETS = ("paper", "best")
-GROUND_GEOMETRY = {"arm_width": 2.0, "arm_length": 2.5}
 
 
 def env_kwargs(team: str, n: int, max_cycles: int, ground_max_cycles: int) -> dict:

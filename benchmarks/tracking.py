@@ -16,6 +16,7 @@ stood in.
 from __future__ import annotations
 
 import argparse
+import itertools
 import os
 import time
 from multiprocessing import get_context
@@ -24,10 +25,10 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from common import GROUND_GEOMETRY, Observed, outcome  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 TRACKERS = ("mpc", "offset")
-GROUND = {"arm_width": 2.0, "arm_length": 2.5}
 
 
 def episode(task: tuple) -> dict:
@@ -36,47 +37,34 @@ def episode(task: tuple) -> dict:
 
     tracker, preset, robot, n, seed, max_cycles, lag = task
     env = mrenv.parallel_env("intersection", num_robots=n, robot=robot, max_cycles=max_cycles,
-                             **GROUND)
+                             **GROUND_GEOMETRY)
     cfg = getattr(PlannerConfig, preset)().replace(dd_tracker=tracker)
-    pols = make_policies(env, cfg)
-    errors, times, speeds, fallbacks, cycles = [], [], [], 0, 0
-
-    class Recorder:  # a Policy that records its planner's stats after each act
-        def __init__(self, pol):
-            self.pol = pol
-            self.plans: dict[int, tuple[float, np.ndarray]] = {}  # cycle -> (t0, coeffs)
-            self.cycle = 0
-
-        def reset(self, seed=None):
-            self.pol.reset(seed)
-            self.plans, self.cycle = {}, 0
-
-        def act(self, o):
-            nonlocal fallbacks, cycles
-            action = self.pol.act(o)
-            plan = self.pol.last_plan
-            st = plan.stats
-            o = env.layout.unpack(o)
-            old = self.plans.pop(self.cycle - lag_cycles, None)
-            if old is not None:
-                expected = self.pol.basis.evaluate(old[1], [plan.t0 - old[0]])[0]
-                errors.append(float(np.hypot(*(expected - o["position"]))))
-            self.plans[self.cycle] = (plan.t0, plan.coeffs.copy())
-            self.cycle += 1
-            speeds.append(float(np.hypot(*o["velocity"])))
-            times.append(st.tracker_time_s)
-            cycles += 1
-            fallbacks += tracker == "mpc" and st.tracker == "offset"
-            return action
-
     lag_cycles = int(round(lag / env.config.dt))
-    res = mrenv.rollout(env, {a: Recorder(p) for a, p in pols.items()}, seed=seed)
-    late = [x for r in res.robots for x in r.lateness if np.isfinite(x)]
-    return {"tracker": tracker, "seed": seed, "n": n,
-            "success": sum(r.success for r in res.robots),
-            "robot_collisions": res.robot_collisions, "static_collisions": res.static_collisions,
-            "late": late, "steps": res.steps, "errors": errors, "times": times, "speeds": speeds,
-            "fallbacks": fallbacks, "cycles": cycles}
+    errors, times, speeds, fallbacks = [], [], [], 0
+
+    def recorder():  # one per robot: its plans by cycle, to compare with lag_cycles later
+        plans: dict[int, tuple[float, np.ndarray]] = {}
+        cycles = itertools.count()
+
+        def after(pol, obs):
+            nonlocal fallbacks
+            plan, cycle = pol.last_plan, next(cycles)
+            o = env.layout.unpack(obs)
+            old = plans.pop(cycle - lag_cycles, None)
+            if old is not None:
+                expected = pol.basis.evaluate(old[1], [plan.t0 - old[0]])[0]
+                errors.append(float(np.hypot(*(expected - o["position"]))))
+            plans[cycle] = (plan.t0, plan.coeffs.copy())
+            speeds.append(float(np.hypot(*o["velocity"])))
+            times.append(plan.stats.tracker_time_s)
+            fallbacks += tracker == "mpc" and plan.stats.tracker == "offset"
+
+        return after
+
+    pols = {a: Observed(p, recorder()) for a, p in make_policies(env, cfg).items()}
+    res = mrenv.rollout(env, pols, seed=seed)
+    return {"tracker": tracker, "seed": seed, "n": n, **outcome(res), "errors": errors,
+            "times": times, "speeds": speeds, "fallbacks": fallbacks, "cycles": len(times)}
 
 
 def main() -> None:
@@ -94,7 +82,7 @@ def main() -> None:
     t0 = time.perf_counter()
     with get_context("fork").Pool(args.workers) as pool:
         rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
-    print(f"\nintersection {GROUND}, {args.robots} x {args.robot}, preset {args.preset}, "
+    print(f"\nintersection {GROUND_GEOMETRY}, {args.robots} x {args.robot}, preset {args.preset}, "
           f"seeds 0..{args.seeds - 1}, max_cycles {args.max_cycles}; "
           f"{time.perf_counter() - t0:.0f} s")
     print("| tracker | success | robot-robot | robot-static | lateness mean (s) | steps mean | "

@@ -209,24 +209,22 @@ class PeerLink:
             t_sent, p, v, a, active = self._now
             have = active[None, :] & active[:, None]
             np.fill_diagonal(have, False)
-            if not have.any():
-                return out
-            d = np.hypot(p[None, :, 0] - pos[:, None, 0], p[None, :, 1] - pos[:, None, 1])
-            order = np.argsort(np.where(have, d, np.inf), axis=1, kind="stable")[:, :kk]
-            sel = have[recv, order]
-            rows = out[:, :kk]
+            sender = p[None]  # (1, N, 2): the same for every receiver
+        else:
+            have, sender = self.have, self.msg[..., 0:2]
+        if not have.any():
+            return out
+        d = np.hypot(sender[..., 0] - pos[:, None, 0], sender[..., 1] - pos[:, None, 1])
+        order = np.argsort(np.where(have, d, np.inf), axis=1, kind="stable")[:, :kk]
+        sel = have[recv, order]
+        rows = out[:, :kk]
+        if self.ideal:
             rows[..., 1:3] = p[order]
             rows[..., 3:5] = v[order]
             rows[..., 5:7] = a[order]
             rows[..., 10] = time - t_sent
         else:
-            if not self.have.any():
-                return out
-            d = np.hypot(self.msg[..., 0] - pos[:, None, 0], self.msg[..., 1] - pos[:, None, 1])
-            order = np.argsort(np.where(self.have, d, np.inf), axis=1, kind="stable")[:, :kk]
-            sel = self.have[recv, order]
             msg = self.msg[recv, order]
-            rows = out[:, :kk]
             rows[..., 1:7] = msg[..., 0:6]
             rows[..., 10] = time - msg[..., 6]
         rows[..., 0] = sel

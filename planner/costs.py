@@ -86,6 +86,12 @@ def quadrature_weights(sample_times: ArrayLike, horizon: float) -> FloatArray:
     return np.maximum(np.diff(edges), 0.0)
 
 
+def _per_circle(radii: ArrayLike, n: int) -> np.ndarray:
+    """Radii as an (n,) array; a scalar applies to every circle (np.broadcast_to is slow)."""
+    r = np.asarray(radii, dtype=float)
+    return r if r.shape == (n,) else np.full(n, float(r))
+
+
 def obstacle_cost(
     basis: TrajectoryBasis,
     prev_coeffs: ArrayLike,
@@ -122,9 +128,7 @@ def obstacle_cost(
     """
     n_vars = 2 * basis.m
     centers = np.asarray(centers, dtype=float).reshape(-1, 2)
-    radii = np.asarray(radii, dtype=float)
-    if radii.shape != (centers.shape[0],):  # a scalar for all (np.broadcast_to is slow)
-        radii = np.full(centers.shape[0], float(radii))
+    radii = _per_circle(radii, centers.shape[0])
     ts = as_times(sample_times)
     if centers.shape[0] == 0 or ts.shape[0] == 0 or q_obs == 0.0:
         return np.zeros((n_vars, n_vars)), np.zeros(n_vars)
@@ -180,9 +184,7 @@ def obstacle_potential(
     """The exact ``J(D)`` that :func:`obstacle_cost` models (speed, weights and active set
     frozen at ``prev_coeffs``).  For diagnostics and tests; not used in the planning loop."""
     centers = np.asarray(centers, dtype=float).reshape(-1, 2)
-    radii = np.asarray(radii, dtype=float)
-    if radii.shape != (centers.shape[0],):  # a scalar for all (np.broadcast_to is slow)
-        radii = np.full(centers.shape[0], float(radii))
+    radii = _per_circle(radii, centers.shape[0])
     ts = as_times(sample_times)
     if centers.shape[0] == 0 or ts.shape[0] == 0:
         return 0.0

@@ -70,7 +70,17 @@ class UnicycleMPC:
         D = I - np.eye(K, k=-1)
         Z = np.zeros((K, K))
         self._C = np.block([[I, Z], [Z, I], [D, Z]])
-        self._D = D
+        # the parts of the QP that do not change between cycles
+        w = self.w
+        qk = np.full(K, w.q_pos)
+        qk[-1] += w.q_final
+        self._Q = np.repeat(qk, 2)  # position weight per row (k, axis)
+        DtD = D.T @ D
+        self._H_const = np.zeros((2 * K, 2 * K))  # smoothness and regularisation
+        self._H_const[:K, :K] = 2.0 * w.r_dv * DtD
+        self._H_const[K:, K:] = 2.0 * w.r_dw * DtD
+        reg = np.concatenate((np.full(K, w.r_v + w.r_trust), np.full(K, w.r_w + w.r_trust)))
+        self._H_const[np.diag_indices(2 * K)] += 2.0 * reg
         self._u_nom: np.ndarray | None = None  # (K, 2) previous solution
 
     def reset(self) -> None:
@@ -155,22 +165,12 @@ class UnicycleMPC:
         M = np.concatenate((M_v, M_w), axis=2).reshape(2 * K, 2 * K)  # rows (k, axis)
         u0 = u_nom.T.reshape(-1)  # [v_0..v_{K-1}, w_0..w_{K-1}]
         d = (p_nom - p_ref).reshape(-1) - M @ u0  # p - p_ref = d + M u
-        qk = np.full(K, w.q_pos)
-        qk[-1] += w.q_final
-        Q = np.repeat(qk, 2)
-        H = 2.0 * (M.T * Q) @ M
-        g = 2.0 * (M.T * Q) @ d
-        DtD = self._D.T @ self._D
-        e0 = np.zeros(K)
-        e0[0] = 1.0
-        # smoothness: (v_k - v_{k-1})^2 with v_{-1} = measured, same for omega
-        H[:K, :K] += 2.0 * w.r_dv * DtD
-        g[:K] -= 2.0 * w.r_dv * v_meas * e0
-        H[K:, K:] += 2.0 * w.r_dw * DtD
-        g[K:] -= 2.0 * w.r_dw * w_meas * e0
-        reg = np.concatenate((np.full(K, w.r_v + w.r_trust), np.full(K, w.r_w + w.r_trust)))
-        H[np.diag_indices(2 * K)] += 2.0 * reg
-        g -= 2.0 * w.r_trust * u0
+        MQ = M.T * self._Q
+        H = 2.0 * MQ @ M + self._H_const
+        g = 2.0 * MQ @ d - 2.0 * w.r_trust * u0
+        # smoothness (v_k - v_{k-1})^2 with v_{-1} = measured, same for omega
+        g[0] -= 2.0 * w.r_dv * v_meas
+        g[K] -= 2.0 * w.r_dw * w_meas
         dv = a_max * h
         l = np.concatenate((np.full(K, -v_max), np.full(K, -w_max), np.full(K, -dv)))
         u = np.concatenate((np.full(K, v_max), np.full(K, w_max), np.full(K, dv)))

@@ -56,7 +56,6 @@ class PlanStats:
     #                   working set with row selection)
     tracker: str = "pd"  # 'pd', 'mpc', 'offset' (also the MPC's fallback) or 'brake'
     tracker_time_s: float = 0.0
-    tracking_error: float = math.nan  # |p - previous plan at now| (m)
 
 
 @dataclass
@@ -158,7 +157,6 @@ class QPPlanner:
         rank = int(np.sum(sv > 1e-10 * sv[0]))
         self._N = vt[rank:].T  # (nv, nz) null-space basis
         self._A_pinv = np.linalg.pinv(A_eq)
-        self._A_eq = A_eq
         self._n_state = A_eq.shape[0] - self._eq_extra[0].shape[0]  # 2 per pinned derivative
         # tracking rows (holonomic): p and v now, a mid-period
         self._R_track = np.vstack((self.basis.rows([0.0], 0), self.basis.rows([0.0], 1),
@@ -206,8 +204,6 @@ class QPPlanner:
         stats = PlanStats()
         if self._prev_ok is not None:
             prev = self.basis.shift(self._prev_ok[1], now - self._prev_ok[0])
-            d = self.basis.evaluate(prev, [0.0], 0)[0] - p
-            stats.tracking_error = math.hypot(d[0], d[1])
         ref = (self.basis.evaluate(prev, self.ts) if prev is not None
                else np.tile(p, (len(self.ts), 1)))
 
@@ -239,13 +235,13 @@ class QPPlanner:
 
         H, g = self._costs(o, p, prev, circles, r_ego, now)
         C, l, u = self._rows(o, A, b, vmax, amax, 1.0)
-        A_eq, b_eq = self._equalities(p, v0, a)
+        b_eq = self._equality_rhs(p, v0, a)
 
         stats.num_peers, stats.num_circles = int(present.sum()), len(cradii)
         res = self._solve(H, g, C, l, u, b_eq, prev, stats)
         coeffs = self._accept(res, stats)
         if coeffs is None:
-            coeffs = self._fallback(prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq)
+            coeffs = self._fallback(prev, now, stats, H, g, o, A, b, vmax, amax, b_eq)
         if coeffs is not None and stats.fallback in ("none", "relaxed"):
             self._prev_ok = (now, coeffs)
         t_track = time.perf_counter()
@@ -404,10 +400,10 @@ class QPPlanner:
         C0 = K.initial_state(self.basis, np.zeros(2), np.zeros(2), a0)[0]
         return np.vstack((C0, self._eq_extra[0]))
 
-    def _equalities(self, p, v0, a0):
-        """The equality rows (matrix, right-hand side) for the state (p, v0, a0)."""
+    def _equality_rhs(self, p, v0, a0):
+        """The right-hand side of the equality rows for the state (p, v0, a0)."""
         state = np.concatenate((p, v0, a0))[: self._n_state]
-        return self._A_eq, np.concatenate((state, self._eq_extra[1]))
+        return np.concatenate((state, self._eq_extra[1]))
 
     def _solve(self, H, g, C, l, u, b_eq, prev, stats) -> QPResult:
         """Eq. 22 in the null space of the equalities: D = D_p + N z."""
@@ -450,7 +446,7 @@ class QPPlanner:
             return res.x
         return None
 
-    def _fallback(self, prev, now, stats, H, g, o, A, b, vmax, amax, A_eq, b_eq):
+    def _fallback(self, prev, now, stats, H, g, o, A, b, vmax, amax, b_eq):
         """The ladder: previous plan (bounded time), relaxed limits (paper), brake (ours)."""
         cfg = self.cfg
         if prev is not None and self._prev_ok is not None and \
