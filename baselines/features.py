@@ -32,7 +32,7 @@ import gymnasium
 import numpy as np
 
 from mrenv.observation import ObservationLayout
-from mrenv.sensors import PEER_COLS
+from mrenv.sensors import PEER_COLS, footprint_radius
 
 OWN_DIM = 5
 TARGET_DIM = 3
@@ -118,8 +118,8 @@ class EgoFeatures:
                      p[..., PEER_COLS["py"]] - pos[:, None, 1])
         rvx, rvy = rot(p[..., PEER_COLS["vx"]] - vel[:, None, 0],
                        p[..., PEER_COLS["vy"]] - vel[:, None, 1])
-        pl, pw = p[..., PEER_COLS["length"]], p[..., PEER_COLS["width"]]
-        p_radius = np.where(p[..., PEER_COLS["is_box"]] > 0.5, 0.5 * np.hypot(pl, pw), 0.5 * pl)
+        p_radius = footprint_radius(p[..., PEER_COLS["length"]], p[..., PEER_COLS["width"]],
+                                    p[..., PEER_COLS["is_box"]] > 0.5)
         gap = np.hypot(rx, ry) - p_radius - radius[:, None]
         sc = self.peer_scale
         parts.append((np.stack((pm, rx / sc, ry / sc, rvx / vmax[:, None], rvy / vmax[:, None],

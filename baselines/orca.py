@@ -27,7 +27,7 @@ import numpy as np
 
 from baselines.goal_seeking import GoalSeekingPolicy, velocity_action
 from mrenv.observation import ObservationLayout
-from mrenv.sensors import PEER_COLS
+from mrenv.sensors import PEER_COLS, footprint_radius
 
 
 def lidar_circles(pos: np.ndarray, heading: float, ranges: np.ndarray, angles: np.ndarray,
@@ -134,8 +134,8 @@ class ORCAPolicy:
         peers = f["peers"]
         present = peers[:, PEER_COLS["present"]] > 0.5
         rows = peers[present]
-        pl, pw = rows[:, PEER_COLS["length"]], rows[:, PEER_COLS["width"]]
-        p_rad = np.where(rows[:, PEER_COLS["is_box"]] > 0.5, 0.5 * np.hypot(pl, pw), 0.5 * pl)
+        p_rad = footprint_radius(rows[:, PEER_COLS["length"]], rows[:, PEER_COLS["width"]],
+                                 rows[:, PEER_COLS["is_box"]] > 0.5)
         p_pos = rows[:, [PEER_COLS["px"], PEER_COLS["py"]]]
         p_vel = rows[:, [PEER_COLS["vx"], PEER_COLS["vy"]]]
 

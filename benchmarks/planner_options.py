@@ -38,6 +38,7 @@ VARIANTS: dict[str, dict] = {
     "waypoint equalities": {"waypoint_mode": "equality"},
     "previous plan unchecked": {"check_previous": False},
     "no right-hand rule": {"deadlock_time": 0.0},
+    "right-hand rule, never left": {"deadlock_wall_aware": False},
     "measured acceleration": {"initial_acceleration": "measured"},
     "proxsuite backend": {"backend": "proxsuite"},
 }

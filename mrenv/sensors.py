@@ -133,6 +133,19 @@ PEER_FIELDS = ("present", "px", "py", "vx", "vy", "ax", "ay", "length", "width",
 PEER_COLS = {name: i for i, name in enumerate(PEER_FIELDS)}
 
 
+def footprint_radius(length: np.ndarray | float, width: np.ndarray | float,
+                     is_box: np.ndarray | bool) -> np.ndarray:
+    """Rotation-invariant radius of a footprint as peer messages carry it (vectorised).
+
+    A circle sends its diameter as both length and width (`RobotSpec.extent`), so its radius
+    is ``length / 2``; a box ``(length, width)`` becomes its circumscribed circle,
+    ``hypot(length, width) / 2``, inside which it may rotate freely.
+    """
+    length = np.asarray(length, dtype=np.float64)
+    width = np.asarray(width, dtype=np.float64)
+    return np.where(np.asarray(is_box, dtype=bool), 0.5 * np.hypot(length, width), 0.5 * length)
+
+
 class PeerLink:
     """Broadcast of time-stamped robot states with range, rate, latency, dropout and noise.
 

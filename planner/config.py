@@ -50,7 +50,9 @@ class PlannerConfig:
     `check_previous`, only while it still lies in the current safe regions), then re-solve with
     the derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours).
     `deadlock_time > 0` turns on a right-hand rule: a robot stuck that long aims
-    `deadlock_angle` rad to the right of its target for that long.
+    `deadlock_angle` rad to the right of its target for that long; with `deadlock_wall_aware`
+    to the left when a lidar circle comes within `deadlock_wall_clearance` of the right-hand
+    aim 1 m ahead and the left is clearer.
 
     Tracking: holonomic robots use PD (`kp`, `kd`) plus the plan's acceleration. Differential
     drive robots use `dd_tracker`: 'mpc' (the paper's: a unicycle MPC over `mpc_horizon` at
@@ -89,6 +91,8 @@ class PlannerConfig:
     check_previous: bool = False
     deadlock_time: float = 0.0
     deadlock_angle: float = 0.8
+    deadlock_wall_aware: bool = True
+    deadlock_wall_clearance: float = 0.5
     relax_factor: float = 1.5
     kp: float = 6.0
     kd: float = 4.0
@@ -118,7 +122,8 @@ class PlannerConfig:
             raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
         for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel",
                     "q_obs", "q_waypoint", "obstacle_threshold", "safety_margin", "hold_time",
-                    "kp", "kd", "split_jump", "max_cluster_length", "row_keep_distance"):
+                    "kp", "kd", "deadlock_wall_clearance", "split_jump", "max_cluster_length",
+                    "row_keep_distance"):
             check_non_negative("PlannerConfig", key, getattr(self, key))
         check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PlannerConfig",
               "max_circles", self.max_circles, "an int >= 0")

@@ -93,6 +93,17 @@ def halfplanes_polygon(A: np.ndarray, b: np.ndarray, center: np.ndarray,
     return poly
 
 
+def _rotate(d: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+
+def _clearance(p: np.ndarray, d: np.ndarray, circles: np.ndarray) -> float:
+    """Free distance to the obstacle circles (x, y, r) around the point 1 m from p along d."""
+    q = p + d / max(math.hypot(d[0], d[1]), 1e-9)
+    return float((np.hypot(circles[:, 0] - q[0], circles[:, 1] - q[1]) - circles[:, 2]).min())
+
+
 class QPPlanner:
     """The decentralized QP planner of the paper for one robot (a `mrenv.Policy`).
 
@@ -171,6 +182,7 @@ class QPPlanner:
         self._prev_ok: tuple[float, np.ndarray] | None = None  # time and coeffs of last solve
         self._moving_since = 0.0
         self._escape_until = -math.inf
+        self._escape_side = -1.0
 
     # --- Policy protocol ----------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> None:
@@ -178,6 +190,7 @@ class QPPlanner:
         self._prev_ok = None
         self._moving_since = 0.0
         self._escape_until = -math.inf
+        self._escape_side = -1.0
         self.backend.reset()
         self._mpc_time = -math.inf
         if self.mpc is not None:
@@ -318,11 +331,14 @@ class QPPlanner:
             return beyond[0, 0:2].astype(np.float64), False, inside
         return rows[-1, 0:2].astype(np.float64), goal_visible, inside
 
-    def _escape(self, p, v, vmax, tgt, now):
+    def _escape(self, p, v, vmax, tgt, now, circles=None):
         """Right-hand rule against deadlocks (ours, `deadlock_time` > 0): a robot that has been
-        nearly still for `deadlock_time` while its target is more than a metre away aims to the
-        right of it for `deadlock_time`; robots that all turn right circulate instead of
-        pushing against each other's regions."""
+        nearly still for `deadlock_time` while its target is more than a metre away aims
+        `deadlock_angle` to the side of its target for `deadlock_time`. The side is the right,
+        so that robots that all turn right circulate instead of pushing against each other's
+        regions; with `deadlock_wall_aware` it is the left when an obstacle circle (`circles`)
+        comes within `deadlock_wall_clearance` of the point 1 m along the right-turned aim and
+        the left-turned one is clearer: turning into a wall frees nothing."""
         cfg = self.cfg
         if cfg.deadlock_time <= 0:
             return tgt
@@ -335,16 +351,20 @@ class QPPlanner:
         elif now - self._moving_since >= cfg.deadlock_time:
             self._escape_until = now + cfg.deadlock_time
             self._moving_since = now
+            self._escape_side = -1.0
+            if cfg.deadlock_wall_aware and circles is not None and len(circles):
+                clear = [_clearance(p, _rotate(tgt - p, side * cfg.deadlock_angle), circles)
+                         for side in (-1.0, 1.0)]
+                if clear[0] < cfg.deadlock_wall_clearance and clear[1] > clear[0]:
+                    self._escape_side = 1.0
         else:
             return tgt
-        c, s = math.cos(-cfg.deadlock_angle), math.sin(-cfg.deadlock_angle)
-        d = tgt - p
-        return p + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+        return p + _rotate(tgt - p, self._escape_side * cfg.deadlock_angle)
 
     def _costs(self, o, p, prev, circles, r_ego, now):
         cfg = self.cfg
         tgt, is_goal, inside = self._target(o)
-        tgt = self._escape(p, o["velocity"], float(o["limits"][1]), tgt, now)
+        tgt = self._escape(p, o["velocity"], float(o["limits"][1]), tgt, now, circles)
         terms = [(self._H_der, np.zeros(self.nv)),
                  costs.terminal_cost(self.basis, tgt, cfg.q_final,
                                      cfg.q_final_vel if is_goal else 0.0)]

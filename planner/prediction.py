@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mrenv.sensors import footprint_radius
+
 __all__ = ["PREDICTION_MODELS", "peer_radius", "predict_peers"]
 
 # Factor on a: position = p + v tau + 0.5 * factor * a * tau^2.
@@ -117,14 +119,10 @@ def predict_peers(
 def peer_radius(
     length: np.ndarray | float, width: np.ndarray | float, is_box: np.ndarray | bool
 ) -> np.ndarray:
-    """Rotation-invariant radius of each peer (section V-B), vectorised.
-
-    A circle peer sends its radius (``length``; ``width`` is ignored). A box peer
-    ``(length, width)`` becomes its circumscribed circle, radius ``hypot(length, width) / 2``,
-    so the peer may rotate freely inside it (the paper uses a square of the diagonal; the
-    circle is the smallest rotation-invariant cover).
+    """Rotation-invariant radius of each peer (section V-B), vectorised: a circle peer's radius
+    (it sends its diameter as length and width), a box peer ``(length, width)`` as its
+    circumscribed circle, radius ``hypot(length, width) / 2``, so the peer may rotate freely
+    inside it (the paper uses a square of the diagonal; the circle is the smallest
+    rotation-invariant cover). See `mrenv.sensors.footprint_radius`.
     """
-    length = np.asarray(length, dtype=np.float64)
-    width = np.asarray(width, dtype=np.float64)
-    is_box = np.asarray(is_box, dtype=bool)
-    return np.where(is_box, 0.5 * np.hypot(length, width), length)
+    return footprint_radius(length, width, is_box)

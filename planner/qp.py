@@ -333,8 +333,9 @@ class ProxsuiteBackend:
     def solve(self, H, g, C=None, l=None, u=None, A=None, b=None) -> QPResult:
         """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result.
 
-        A warm solve that fails the check is retried once on a fresh workspace
-        (``retry_cold``); after any failure the next call starts fresh as well.
+        A warm solve that fails the check is retried once on a fresh workspace: always when
+        proxsuite claimed SOLVED (INACCURATE: seen after warm starts, dual residual ~1e-3),
+        otherwise with ``retry_cold``; after any failure the next call starts fresh as well.
         """
         t0 = time.perf_counter()
         H, g, C, l, u, A, b = self._check.prepare(H, g, C, l, u, A, b)
@@ -348,7 +349,7 @@ class ProxsuiteBackend:
         iters = result.iterations
         if result.status is not QPStatus.SOLVED:
             self.reset()  # a failed result is no place to warm-start from
-            if warm and self.retry_cold:
+            if warm and (self.retry_cold or result.status is QPStatus.INACCURATE):
                 result = self._attempt(data)
                 iters += result.iterations
                 if result.status is not QPStatus.SOLVED:

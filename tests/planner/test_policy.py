@@ -466,3 +466,21 @@ def test_right_hand_rule_after_deadlock_time() -> None:
         np.testing.assert_allclose(fresh._escape(p, moving, 2.0, tgt, 0.04 * k), tgt)
     off = QPPlanner("robot_0", standalone_layout(), cfg.replace(deadlock_time=0.0))
     np.testing.assert_allclose(off._escape(p, still, 2.0, tgt, 100.0), tgt)
+
+
+@pytest.mark.parametrize("wall_aware", [True, False])
+def test_right_hand_rule_turns_left_when_a_wall_is_on_the_right(wall_aware: bool) -> None:
+    """A lidar circle next to the right-turned aim (1 m ahead) makes the stuck robot turn
+    left instead, unless `deadlock_wall_aware` is off; a circle on the left changes nothing."""
+    cfg = PlannerConfig.best().replace(deadlock_wall_aware=wall_aware)
+    p, tgt, still = np.zeros(2), np.array([4.0, 0.0]), np.zeros(2)
+    a = cfg.deadlock_angle
+    right_pt = np.array([math.cos(-a), math.sin(-a)])  # 1 m along the right-turned aim
+    for circle, side in ((np.array([[*(1.3 * right_pt), 0.2]]), 1.0 if wall_aware else -1.0),
+                         (np.array([[1.3 * right_pt[0], -1.3 * right_pt[1], 0.2]]), -1.0)):
+        planner = QPPlanner("robot_0", standalone_layout(), cfg)
+        k = int(np.ceil(cfg.deadlock_time / 0.04 - 1e-9))
+        for i in range(k + 1):
+            aim = planner._escape(p, still, 2.0, tgt, 0.04 * i, circle)
+        expect = 4.0 * np.array([math.cos(side * a), math.sin(side * a)])
+        np.testing.assert_allclose(aim, expect, atol=1e-12)

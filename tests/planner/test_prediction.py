@@ -111,9 +111,25 @@ def test_no_reverse_leaves_turning_and_accelerating_peers_alone():
 
 
 def test_peer_radius():
-    r = peer_radius([0.3, 0.6, 0.25], [0.0, 0.8, 0.1], [False, True, False])
+    """A circle sends its diameter as length and width; a box its sides."""
+    r = peer_radius([0.6, 0.6, 0.5], [0.6, 0.8, 0.5], [False, True, False])
     np.testing.assert_allclose(r, [0.3, 0.5, 0.25])
-    assert peer_radius(0.4, 0.0, False) == pytest.approx(0.4)
+    assert peer_radius(0.8, 0.8, False) == pytest.approx(0.4)
+
+
+@pytest.mark.parametrize("team", [["asctec_firefly", "asctec_neo"],
+                                  ["turtlebot3_burger", "asctec_firefly"]])
+def test_peer_radius_of_the_env_messages(team):
+    """The radius read from a received peer row is the sender's bounding radius."""
+    import mrenv
+    from mrenv.config import robot_spec
+
+    env = mrenv.parallel_env("intersection", num_robots=2, team=team)
+    obs, _ = env.reset(seed=0)
+    peer = env.layout.unpack(obs["robot_0"])["peers"][0]
+    assert peer[0] == 1.0
+    assert float(peer_radius(peer[7], peer[8], peer[9] > 0.5)) == pytest.approx(
+        robot_spec(team[1]).bounding_radius, rel=1e-6)
 
 
 def test_box_radius_covers_the_box_at_any_rotation():
