@@ -131,6 +131,7 @@ class QPPlanner:
         self.lidar_range = float(layout.lidar_range)
         self.faces = layout.max_peers + (cfg.max_circles if cfg.obstacle_hyperplanes else 0) + 4
         H_der, _ = costs.derivative_cost(self.basis, cfg.q_nm1, cfg.q_n, cfg.n)
+        self._w_obs = costs.quadrature_weights(self.ts, cfg.horizon)
         self._H_der = np.asarray(H_der)
         if cfg.basis == "bezier":
             cont = self.basis.continuity()
@@ -376,7 +377,7 @@ class QPPlanner:
             base = prev if prev is not None else self._hold(p)
             terms.append(costs.obstacle_cost(self.basis, base, circles[:, :2],
                                              circles[:, 2] + r_ego, self.ts, cfg.q_obs, cfg.k_p,
-                                             cfg.obstacle_threshold))
+                                             cfg.obstacle_threshold, weights=self._w_obs))
         H, g = costs.stack_costs(*terms)
         return H + 1e-8 * np.eye(self.nv), g
 
