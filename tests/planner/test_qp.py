@@ -220,6 +220,36 @@ def test_loose_solver_tolerance_is_caught_by_the_check():
     assert res.x is not None  # kept for diagnostics, but not a solution
 
 
+def test_warm_inaccurate_is_retried_cold_and_infeasible_is_not():
+    """A warm solve that proxsuite calls SOLVED but fails the check is re-solved on a fresh
+    workspace; an infeasible one is not (retry_cold is off: it doubled the cost of every
+    infeasible QP)."""
+    H, g, C, l, u, A, b = random_qp(3)
+    be = ProxsuiteBackend(H.shape[0], C.shape[0], A.shape[0])
+    first = be.solve(H, g, C, l, u, A, b)
+    assert first.status is QPStatus.SOLVED
+    real, warm_flags = be._attempt, []
+
+    def flaky(data, fake=QPStatus.INACCURATE):
+        warm_flags.append(be._initialised)
+        res = real(data)
+        if len(warm_flags) == 1:
+            res.status = fake
+        return res
+
+    be._attempt = flaky
+    res = be.solve(H, g, C, l, u, A, b)
+    assert warm_flags == [True, False]  # warm, then on a fresh workspace
+    assert res.status is QPStatus.SOLVED
+    np.testing.assert_allclose(res.x, first.x, atol=1e-6)
+    be._attempt = real
+    be.solve(H, g, C, l, u, A, b)  # warm again
+    warm_flags.clear()
+    be._attempt = lambda data: flaky(data, QPStatus.INFEASIBLE)
+    assert be.solve(H, g, C, l, u, A, b).status is QPStatus.INFEASIBLE
+    assert warm_flags == [True]
+
+
 @pytest.mark.parametrize("cls", BACKENDS)
 def test_wrong_shapes_raise(cls):
     be = cls(3, 2)
