@@ -36,7 +36,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import GROUND_GEOMETRY  # noqa: E402
+from common import GROUND_GEOMETRY, outcome  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 PRESETS = ("paper", "best")
@@ -64,24 +64,19 @@ def episode(task: tuple) -> dict:
                              **env_kwargs(team, n, max_cycles, ground_max_cycles))
     t0 = time.perf_counter()
     res = mrenv.rollout(env, make_policies(env, getattr(PlannerConfig, preset)()), seed=seed)
-    late = [x for r in res.robots for x in r.lateness if np.isfinite(x)]
     return {
-        "team": team, "n": n, "preset": preset, "seed": seed,
-        "success": sum(r.success for r in res.robots),
+        "team": team, "n": n, "preset": preset, "seed": seed, **outcome(res),
         "arrived": sum(r.arrived for r in res.robots),
-        "robot_collisions": res.robot_collisions,
-        "static_collisions": res.static_collisions,
         "timeouts": sum(r.timeout for r in res.robots),
-        "steps": res.steps, "duration_s": res.duration,
+        "duration_s": res.duration,
         "min_separation": res.min_separation,
-        "lateness": late,
         "wall_s": time.perf_counter() - t0,
     }
 
 
 def aggregate(rows: list[dict]) -> dict:
     robots = sum(r["n"] for r in rows)
-    late = np.array([x for r in rows for x in r["lateness"]])
+    late = np.array([x for r in rows for x in r["late"]])
     return {
         "episodes": len(rows),
         "robots": robots,
@@ -153,12 +148,12 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     csv_path = args.out / "planner_success_episodes.csv"
     with open(csv_path, "w", newline="") as fh:
-        fields = [k for k in rows[0] if k != "lateness"] + ["mean_lateness", "max_lateness"]
+        fields = [k for k in rows[0] if k != "late"] + ["mean_lateness", "max_lateness"]
         w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
         for r in rows:
-            late = r["lateness"]
-            w.writerow({**{k: v for k, v in r.items() if k != "lateness"},
+            late = r["late"]
+            w.writerow({**{k: v for k, v in r.items() if k != "late"},
                         "mean_lateness": float(np.mean(late)) if late else "",
                         "max_lateness": float(np.max(late)) if late else ""})
     json_path = args.out / "planner_success.json"

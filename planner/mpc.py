@@ -125,11 +125,12 @@ class UnicycleMPC:
         """
         cold = self._u_nom is None
         u_nom = self._nominal(elapsed, v_meas, w_meas)
-        j_nom = self.cost(p, theta, v_meas, w_meas, p_ref, u_nom)
+        roll = self.rollout(p, theta, u_nom)
+        j_nom = self._cost(roll[0], v_meas, w_meas, p_ref, u_nom)
         # From rest the yaw rate has no effect on the linearised positions (d p / d omega is
         # proportional to the nominal speed): a cold start takes a second Gauss-Newton step.
         for _ in range(2 if cold else 1):
-            sol, res = self._solve_linearised(p, theta, v_meas, w_meas, p_ref, v_max, w_max,
+            sol, res = self._solve_linearised(roll, v_meas, w_meas, p_ref, v_max, w_max,
                                               a_max, u_nom)
             if sol is None:
                 self._u_nom = None
@@ -139,18 +140,23 @@ class UnicycleMPC:
             # (the linearisation makes turning look cheap) and can oscillate between +-omega_max.
             for alpha in (1.0, 0.5, 0.25, 0.125):
                 trial = u_nom + alpha * (sol - u_nom)
-                j = self.cost(p, theta, v_meas, w_meas, p_ref, trial)
+                trial_roll = self.rollout(p, theta, trial)
+                j = self._cost(trial_roll[0], v_meas, w_meas, p_ref, trial)
                 if j <= j_nom:
                     break
-            u_nom, j_nom = trial, j  # the shortest step if none descends
+            u_nom, j_nom, roll = trial, j, trial_roll  # the shortest step if none descends
         self._u_nom = u_nom
         return u_nom[0].copy(), res
 
     def cost(self, p: np.ndarray, theta: float, v_meas: float, w_meas: float,
              p_ref: np.ndarray, u: np.ndarray) -> float:
         """The QP's objective evaluated on the nonlinear model (without the trust term)."""
+        return self._cost(self.rollout(p, theta, u)[0], v_meas, w_meas, p_ref, u)
+
+    def _cost(self, pos: np.ndarray, v_meas: float, w_meas: float, p_ref: np.ndarray,
+              u: np.ndarray) -> float:
+        """`cost` from the positions `pos` (K, 2) that `u` rolls out to."""
         w = self.w
-        pos, _ = self.rollout(p, theta, u)
         err = ((pos - p_ref) ** 2).sum(axis=1)
         dv = np.diff(np.concatenate(([v_meas], u[:, 0])))
         dw = np.diff(np.concatenate(([w_meas], u[:, 1])))
@@ -158,9 +164,10 @@ class UnicycleMPC:
                      + w.r_w * (u[:, 1] ** 2).sum() + w.r_dv * (dv ** 2).sum()
                      + w.r_dw * (dw ** 2).sum())
 
-    def _solve_linearised(self, p, theta, v_meas, w_meas, p_ref, v_max, w_max, a_max, u_nom):
+    def _solve_linearised(self, roll, v_meas, w_meas, p_ref, v_max, w_max, a_max, u_nom):
+        """One Gauss-Newton step around `u_nom`, whose rollout (positions, headings) is `roll`."""
         K, h, w = self.K, self.h, self.w
-        p_nom, th_nom = self.rollout(p, theta, u_nom)
+        p_nom, th_nom = roll
         M_v, M_w = self.sensitivities(th_nom, u_nom[:, 0])
         M = np.concatenate((M_v, M_w), axis=2).reshape(2 * K, 2 * K)  # rows (k, axis)
         u0 = u_nom.T.reshape(-1)  # [v_0..v_{K-1}, w_0..w_{K-1}]

@@ -116,13 +116,6 @@ def predict_peers(
     )
 
 
-def peer_radius(
-    length: np.ndarray | float, width: np.ndarray | float, is_box: np.ndarray | bool
-) -> np.ndarray:
-    """Rotation-invariant radius of each peer (section V-B), vectorised: a circle peer's radius
-    (it sends its diameter as length and width), a box peer ``(length, width)`` as its
-    circumscribed circle, radius ``hypot(length, width) / 2``, so the peer may rotate freely
-    inside it (the paper uses a square of the diagonal; the circle is the smallest
-    rotation-invariant cover). See `mrenv.sensors.footprint_radius`.
-    """
-    return footprint_radius(length, width, is_box)
+# Section V-B: a circle peer as its radius, a box peer as its circumscribed circle (the paper
+# uses a square of the diagonal; the circle is the smallest rotation-invariant cover).
+peer_radius = footprint_radius
