@@ -18,6 +18,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from common import add_results_args, save_results  # noqa: E402
 
 import mrenv  # noqa: E402
 import mrenv.sensors  # noqa: E402
@@ -74,16 +75,28 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
+    add_results_args(ap)
     args = ap.parse_args()
+    rates, lidar = [], []
     print(f"{'robots':>6} {'agent-steps/s':>14} {'us/env-step':>14}")
     for n in (8, 16, 32):
         rate, us = throughput(n, args.steps, args.repeats)
         print(f"{n:>6} {rate:>14,.0f} {us:>14.1f}")
+        rates.append([n, f"{rate:,.0f}", f"{us:.1f}"])
     print("\nlidar, one scan of the whole team (64 rays each), mean of repeats:")
     for n in (8, 32):
         np_us, pm_us = lidar_reference(n)
         print(f"  {n:>2} robots: numpy {np_us:8.1f} us   pymunk per-ray {pm_us:9.1f} us   "
               f"ratio {pm_us / np_us:5.1f}x")
+        lidar.append([n, f"{np_us:.1f}", f"{pm_us:.1f}", f"{pm_us / np_us:.1f}x"])
+    save_results(args, "env_throughput", [
+        (f"Agent-steps per second, median of {args.repeats} x {args.steps} steps",
+         ["robots", "agent-steps/s", "us/env-step"], rates),
+        ("Lidar, one scan of the whole team (64 rays each), mean of repeats",
+         ["robots", "numpy (us)", "pymunk per-ray (us)", "ratio"], lidar)],
+        notes="Intersection, random actions, 64-ray lidar every step, one process. Timings "
+              "depend on the machine and its load: compare within one run.",
+        align=[["r", "r", "r"], ["r", "r", "r", "r"]])
 
 
 if __name__ == "__main__":
