@@ -29,6 +29,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from common import add_results_args, save_results  # noqa: E402
 
 import mrenv  # noqa: E402
 from planner import PlannerConfig, make_policies  # noqa: E402
@@ -97,7 +98,9 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1, help="timing episodes (seeds) per cell")
     ap.add_argument("--rtf-steps", type=int, default=500, help="control steps per RTF episode")
     ap.add_argument("--neighbours", type=int, nargs="+", default=list(NEIGHBOURS))
+    add_results_args(ap)
     args = ap.parse_args()
+    timing_rows, rtf_rows = [], []
 
     print(f"Time per replanning (ms), circle_swap, {args.steps} steps x {args.repeats} repeat(s),"
           " link max_peers 15")
@@ -112,6 +115,9 @@ def main() -> None:
                 print(f"| {preset} | {backend} | {k} ({r['peers']:.0f} heard) | "
                       f"{r['total_med']:.2f} | {r['total_p95']:.2f} | {r['solve_med']:.2f} | "
                       f"{r['solve_p95']:.2f} | {r['fallback_pct']:.1f} |", flush=True)
+                timing_rows.append([preset, backend, f"{k} ({r['peers']:.0f} heard)"] + [
+                    f"{r[x]:.2f}" for x in ("total_med", "total_p95", "solve_med", "solve_p95")
+                ] + [f"{r['fallback_pct']:.1f}"])
 
     print()
     print(f"Closed-loop real-time factor, intersection, 25 Hz, {args.rtf_steps} steps, one core")
@@ -124,6 +130,20 @@ def main() -> None:
             r = real_time_factor(cfg, n, args.rtf_steps)
             print(f"| {preset} ({cfg.backend}) | {n} | {r['rtf']:.2f} | {r['ms_per_step']:.1f} | "
                   f"{r['plan_ms']:.2f} | {r['mean_active']:.1f} |", flush=True)
+            rtf_rows.append([preset, n, f"{r['rtf']:.2f}", f"{r['ms_per_step']:.1f}",
+                             f"{r['plan_ms']:.2f}", f"{r['mean_active']:.1f}"])
+    save_results(args, "planner_timing", [
+        (f"Time per replanning (ms), circle_swap, {args.steps} steps x {args.repeats} "
+         "repeat(s), link max_peers 15",
+         ["preset", "backend", "neighbours", "total median", "total p95", "solve median",
+          "solve p95", "fallback %"], timing_rows),
+        (f"Closed-loop real-time factor, intersection, 25 Hz, {args.rtf_steps} steps, one core "
+         "(each preset with its own backend)",
+         ["preset", "robots", "RTF (sim s / wall s)", "ms per env step", "planner ms per robot",
+          "mean robots active"], rtf_rows)],
+        notes="Single-threaded BLAS. Timings depend on the machine and its load: compare "
+              "within one run.",
+        align=[["l", "l"] + ["r"] * 6, ["l"] + ["r"] * 5])
 
 
 if __name__ == "__main__":
