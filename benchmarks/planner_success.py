@@ -36,7 +36,13 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import GROUND_GEOMETRY, outcome  # noqa: E402
+from common import (  # noqa: E402
+    GROUND_GEOMETRY,
+    add_results_args,
+    markdown_table,
+    outcome,
+    save_results,
+)
 from tqdm import tqdm  # noqa: E402
 
 PRESETS = ("paper", "best")
@@ -92,12 +98,17 @@ def aggregate(rows: list[dict]) -> dict:
 
 
 def table(cells: dict, presets: tuple[str, ...]) -> str:
+    head, rows = table_rows(cells, presets)
+    return markdown_table(head, rows, ["l", "l"] + ["r"] * (len(head) - 2))
+
+
+def table_rows(cells: dict, presets: tuple[str, ...]) -> tuple[list[str], list[list[str]]]:
     p = presets
     head = ["team", "N"]
     for name in ("success", "robot-robot", "robot-static", "lateness mean / p95 (s)",
                  "timeouts"):
         head += [f"{name} {x}" for x in p]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * 2 + "---:|" * (len(head) - 2)]
+    rows = []
     for (team, n) in sorted({(t, k) for t, k, _ in cells}, key=lambda x: (x[0], x[1])):
         c = [cells.get((team, n, x)) for x in p]
         row = [team, str(n)]
@@ -106,8 +117,8 @@ def table(cells: dict, presets: tuple[str, ...]) -> str:
         row += [str(x["static_collisions"]) if x else "-" for x in c]
         row += [f"{x['mean_lateness']:.2f} / {x['p95_lateness']:.2f}" if x else "-" for x in c]
         row += [f"{x['timeouts']}/{x['robots']}" if x else "-" for x in c]
-        lines.append("| " + " | ".join(row) + " |")
-    return "\n".join(lines)
+        rows.append(row)
+    return head, rows
 
 
 def main() -> None:
@@ -123,6 +134,7 @@ def main() -> None:
     ap.add_argument("--max-cycles", type=int, default=2000, help="aerial and mixed teams")
     ap.add_argument("--ground-max-cycles", type=int, default=2500)
     ap.add_argument("--out", type=Path, default=Path("out"))
+    add_results_args(ap)
     args = ap.parse_args()
 
     tasks = []
@@ -169,6 +181,13 @@ def main() -> None:
           f"{len(rows)} episodes in {wall:.0f} s on {args.workers} workers")
     print(table(cells, tuple(args.presets)))
     print(f"\nwrote {csv_path} and {json_path}")
+    save_results(args, "planner_success", [("", *table_rows(cells, tuple(args.presets)))],
+                 notes=f"intersection, seeds 0..{args.seeds - 1}, aerial/mixed max_cycles "
+                       f"{args.max_cycles}, ground max_cycles {args.ground_max_cycles} (arm_width "
+                       f"2, arm_length 2.5); {len(rows)} episodes in {wall:.0f} s on "
+                       f"{args.workers} workers. Success = the robot reached its goal without "
+                       "any contact.",
+                 align=[["l", "l"] + ["r"] * 5 * len(args.presets)])
 
 
 if __name__ == "__main__":
