@@ -24,7 +24,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import Observed, outcome  # noqa: E402
+from common import Observed, add_results_args, outcome, save_results  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 VARIANTS: dict[str, dict] = {
@@ -90,17 +90,21 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--max-cycles", type=int, default=2000)
     ap.add_argument("--workers", type=int, default=2)
+    add_results_args(ap)
     args = ap.parse_args()
+    table = []
     tasks = [(v, n, s, args.max_cycles) for n in sorted(args.robots, reverse=True)
              for v in args.variants for s in range(args.seeds)]
     t0 = time.perf_counter()
     with get_context("fork").Pool(args.workers, maxtasksperchild=10) as pool:
         rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
-    print(f"\nintersection, asctec_firefly, seeds 0..{args.seeds - 1}, max_cycles "
-          f"{args.max_cycles}; {len(rows)} episodes in {time.perf_counter() - t0:.0f} s")
-    print("| variant | N | success | robot-robot | robot-static | lateness mean (s) | "
-          "steps mean | replanning median (ms) | fallback % | plans leaving between "
-          "samples | deepest (mm) |")
+    setting = (f"intersection, asctec_firefly, seeds 0..{args.seeds - 1}, max_cycles "
+               f"{args.max_cycles}; {len(rows)} episodes in {time.perf_counter() - t0:.0f} s")
+    print(f"\n{setting}")
+    head = ["variant", "N", "success", "robot-robot", "robot-static", "lateness mean (s)",
+            "steps mean", "replanning median (ms)", "fallback %",
+            "plans leaving between samples", "deepest (mm)"]
+    print("| " + " | ".join(head) + " |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for n in sorted(args.robots):
         for v in args.variants:
@@ -109,14 +113,22 @@ def main() -> None:
             tt = 1e3 * np.array([x for r in rs for x in r["times"]])
             ex = np.array([x for r in rs for x in r["exits"]])
             cycles = sum(r["cycles"] for r in rs)
-            print(f"| {v} | {n} | {sum(r['success'] for r in rs) / (n * len(rs)):.1%} | "
-                  f"{sum(r['robot_collisions'] for r in rs)} | "
-                  f"{sum(r['static_collisions'] for r in rs)} | "
-                  f"{np.mean(late) if late else float('nan'):.1f} | "
-                  f"{np.mean([r['steps'] for r in rs]):.0f} | {np.median(tt):.2f} | "
-                  f"{100 * sum(r['fallbacks'] for r in rs) / max(cycles, 1):.1f} | "
-                  f"{np.mean(ex > 1e-6) if ex.size else float('nan'):.1%} | "
-                  f"{1e3 * ex.max(initial=0.0):.1f} |", flush=True)
+            row = [v, str(n), f"{sum(r['success'] for r in rs) / (n * len(rs)):.1%}",
+                   str(sum(r['robot_collisions'] for r in rs)),
+                   str(sum(r['static_collisions'] for r in rs)),
+                   f"{np.mean(late) if late else float('nan'):.1f}",
+                   f"{np.mean([r['steps'] for r in rs]):.0f}", f"{np.median(tt):.2f}",
+                   f"{100 * sum(r['fallbacks'] for r in rs) / max(cycles, 1):.1f}",
+                   f"{np.mean(ex > 1e-6) if ex.size else float('nan'):.1%}",
+                   f"{1e3 * ex.max(initial=0.0):.1f}"]
+            table.append(row)
+            print("| " + " | ".join(row) + " |", flush=True)
+    save_results(args, "planner_options", [("", head, table)],
+                 notes=f"{setting}. Each variant is best() with one option changed "
+                       "(benchmarks/planner_options.py: VARIANTS). The last two columns check "
+                       "every accepted plan every 10 ms against the polytope of its next "
+                       "sample time.",
+                 align=[["l"] + ["r"] * 10])
 
 
 if __name__ == "__main__":

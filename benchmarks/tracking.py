@@ -25,7 +25,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import GROUND_GEOMETRY, Observed, outcome  # noqa: E402
+from common import GROUND_GEOMETRY, Observed, add_results_args, outcome, save_results  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 TRACKERS = ("mpc", "offset")
@@ -76,33 +76,44 @@ def main() -> None:
     ap.add_argument("--max-cycles", type=int, default=2500)
     ap.add_argument("--lag", type=float, default=0.4, help="s, for the plan-following error")
     ap.add_argument("--workers", type=int, default=2)
+    add_results_args(ap)
     args = ap.parse_args()
+    table = []
     tasks = [(t, args.preset, args.robot, args.robots, s, args.max_cycles, args.lag)
              for t in TRACKERS for s in range(args.seeds)]
     t0 = time.perf_counter()
     with get_context("fork").Pool(args.workers) as pool:
         rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
-    print(f"\nintersection {GROUND_GEOMETRY}, {args.robots} x {args.robot}, preset {args.preset}, "
-          f"seeds 0..{args.seeds - 1}, max_cycles {args.max_cycles}; "
-          f"{time.perf_counter() - t0:.0f} s")
-    print("| tracker | success | robot-robot | robot-static | lateness mean (s) | steps mean | "
-          f"mean speed (m/s) | plan-following error after {args.lag:g} s, mean / p95 (cm) | "
-          "tracker time median / p95 (ms) | MPC fallbacks |")
+    setting = (f"intersection {GROUND_GEOMETRY}, {args.robots} x {args.robot}, preset "
+               f"{args.preset}, seeds 0..{args.seeds - 1}, max_cycles {args.max_cycles}; "
+               f"{time.perf_counter() - t0:.0f} s")
+    print(f"\n{setting}")
+    head = ["tracker", "success", "robot-robot", "robot-static", "lateness mean (s)",
+            "steps mean", "mean speed (m/s)",
+            f"plan-following error after {args.lag:g} s, mean / p95 (cm)",
+            "tracker time median / p95 (ms)", "MPC fallbacks"]
+    print("| " + " | ".join(head) + " |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for t in TRACKERS:
         rs = [r for r in rows if r["tracker"] == t]
         err = 100 * np.array([e for r in rs for e in r["errors"]])
         tt = 1e3 * np.array([x for r in rs for x in r["times"]])
         late = [x for r in rs for x in r["late"]]
-        print(f"| {t} | {sum(r['success'] for r in rs) / sum(r['n'] for r in rs):.1%} | "
-              f"{sum(r['robot_collisions'] for r in rs)} | "
-              f"{sum(r['static_collisions'] for r in rs)} | "
-              f"{np.mean(late) if late else float('nan'):.2f} | "
-              f"{np.mean([r['steps'] for r in rs]):.0f} | "
-              f"{np.mean([x for r in rs for x in r['speeds']]):.3f} | "
-              f"{np.mean(err):.2f} / {np.percentile(err, 95):.2f} | "
-              f"{np.median(tt):.3f} / {np.percentile(tt, 95):.3f} | "
-              f"{sum(r['fallbacks'] for r in rs) / sum(r['cycles'] for r in rs):.2%} |")
+        row = [t, f"{sum(r['success'] for r in rs) / sum(r['n'] for r in rs):.1%}",
+               str(sum(r['robot_collisions'] for r in rs)),
+               str(sum(r['static_collisions'] for r in rs)),
+               f"{np.mean(late) if late else float('nan'):.2f}",
+               f"{np.mean([r['steps'] for r in rs]):.0f}",
+               f"{np.mean([x for r in rs for x in r['speeds']]):.3f}",
+               f"{np.mean(err):.2f} / {np.percentile(err, 95):.2f}",
+               f"{np.median(tt):.3f} / {np.percentile(tt, 95):.3f}",
+               f"{sum(r['fallbacks'] for r in rs) / sum(r['cycles'] for r in rs):.2%}"]
+        table.append(row)
+        print("| " + " | ".join(row) + " |")
+    save_results(args, "tracking", [("", head, table)],
+                 notes=f"{setting}. Plan-following error: distance between the robot and where "
+                       f"the plan made {args.lag:g} s earlier said it would be now.",
+                 align=[["l"] + ["r"] * 9])
 
 
 if __name__ == "__main__":
