@@ -53,7 +53,7 @@ def lidar_reference(n: int, repeats: int = 200) -> tuple[float, float]:
     """Microseconds per full team scan: batched numpy vs pymunk segment_query_first per ray."""
     env = make(n)
     env.reset(seed=0)
-    segs, so, circles, co = env._robot_primitives()
+    segs, so, circles, co = env.scene_primitives()
     theta = env.heading[:, None] + env.lidar.angles[None, :]
     t0 = time.perf_counter()
     for _ in range(repeats):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium
 import numpy as np
@@ -13,13 +13,14 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from mrenv.config import EnvConfig, RobotSpec
-from mrenv.errors import ActionError, ConfigError
+from mrenv.errors import ActionError, ConfigError, MrenvError
 from mrenv.observation import ObservationLayout
 from mrenv.rewards import reward_terms, total_reward
 from mrenv.robots import TeamDynamics
 from mrenv.scenarios import ScenarioSpec, make_scenario
 from mrenv.sensors import Lidar, PeerLink
 from mrenv.tasks import TaskTracker
+from mrenv.team import TeamState, readonly, readonly_copy
 from mrenv.world import World
 
 
@@ -38,6 +39,29 @@ class RobotState:
     radius: float
     model: str
     active: bool
+
+
+class _Contacts(NamedTuple):
+    """Contacts that began during one step, per robot."""
+
+    robot: np.ndarray
+    static: np.ndarray
+
+
+class _Progress(NamedTuple):
+    """Waypoint events of one step, per robot."""
+
+    dist_old: np.ndarray  # to the waypoint that was current before the step's update
+    reached: np.ndarray  # waypoints reached this step
+    reached_goal: np.ndarray  # active and the final waypoint now reached
+    late: np.ndarray  # active, unfinished and past the current waypoint's stamp
+
+
+class _Ends(NamedTuple):
+    """Robots whose episode ends this step (a robot is in at most one of the two)."""
+
+    terminated: np.ndarray
+    truncated: np.ndarray
 
 
 class MultiRobotEnv(ParallelEnv):
@@ -124,11 +148,13 @@ class MultiRobotEnv(ParallelEnv):
             max_peers=cfg.link.max_peers,
             ray_angles=tuple(float(a) for a in self.lidar.angles),
             lidar_range=float(cfg.lidar.range),
+            dt=float(cfg.dt),
         )
         self.dynamics = TeamDynamics(self.specs)
         self._extent = np.array([s.extent for s in self.specs])
         self._is_box = np.array([s.shape == "box" for s in self.specs], dtype=np.float64)
         self._radius = np.array([s.bounding_radius for s in self.specs])
+        self._box_mask = self._is_box.astype(bool)
         self._limits = np.column_stack((
             self.dynamics.diff_drive.astype(np.float64), self.dynamics.max_speed,
             self.dynamics.max_accel, self.dynamics.max_omega,
@@ -252,10 +278,31 @@ class MultiRobotEnv(ParallelEnv):
             out[i] = a
         return np.clip(out, -1.0, 1.0)
 
-    def step(self, actions: Mapping[str, Any]):
+    def step(self, actions: Mapping[str, Any]) -> tuple[
+        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """One control step of every active robot; PettingZoo's (obs, rewards, terminations,
+        truncations, infos), each keyed by the agents that were active before the step."""
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
         acts = self._check_actions(actions)
+        stepping = np.flatnonzero(self.active)
+        self._simulate(acts)
+        contacts = self._contacts()
+        progress = self._tasks()
+        terms, rewards = self._rewards(acts, contacts, progress)
+        ends = self._terminations(contacts, progress)
+        self._sense()
+        out = self._assemble(stepping, terms, rewards, ends, contacts)
+        self._retire(ends)
+        if self.render_mode == "human":
+            self.render()
+        return out
+
+    # --- step stages (in the order `step` runs them) --------------------------------------------
+    def _simulate(self, acts: np.ndarray) -> None:
+        """Physics over one control period under the clipped actions; updates the kinematics."""
         cfg = self.config
         cmd = self.dynamics.commands(acts)
         v_start = self.vel.copy()
@@ -272,7 +319,8 @@ class MultiRobotEnv(ParallelEnv):
         self.cycle += 1
         self.last_actions = acts
 
-        stepping = np.flatnonzero(self.active)
+    def _contacts(self) -> _Contacts:
+        """Contacts that began during the step: logged, counted per robot and returned."""
         new_robot = np.zeros(self.n, dtype=np.int64)
         new_static = np.zeros(self.n, dtype=np.int64)
         for c in self.world.pop_contacts():
@@ -284,28 +332,54 @@ class MultiRobotEnv(ParallelEnv):
                 new_robot[c.b] += 1
         self.robot_contacts += new_robot
         self.static_contacts += new_static
+        return _Contacts(new_robot, new_static)
 
+    def _tasks(self) -> _Progress:
+        """Advance every active robot past the waypoints it reached."""
         dist_old = self.tasks.distance(self.pos)
         reached = self.tasks.update(self.pos, self.time, self.active, dist_old)
         reached_goal = self.tasks.done & self.active
         target_t = self.tasks.target()[:, 2]
         late = self.active & ~self.tasks.done & (self.time > target_t)
-        terms = reward_terms(self._prev_dist, dist_old, reached, reached_goal,
-                             new_robot + new_static, late, acts, cfg.dt)
-        rewards_arr = total_reward(terms, cfg.reward)
-        self._prev_dist = self.tasks.distance(self.pos)
+        return _Progress(dist_old, reached, reached_goal, late)
 
-        terminated = reached_goal.copy()
-        for i in np.flatnonzero(reached_goal):
+    def _rewards(self, acts: np.ndarray, contacts: _Contacts,
+                 progress: _Progress) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Reward terms and their weighted sum per robot (rows of inactive robots are unused)."""
+        cfg = self.config
+        terms = reward_terms(self._prev_dist, progress.dist_old, progress.reached,
+                             progress.reached_goal, contacts.robot + contacts.static,
+                             progress.late, acts, cfg.dt)
+        total = total_reward(terms, cfg.reward)
+        self._prev_dist = self.tasks.distance(self.pos)  # to the waypoint now current
+        return terms, total
+
+    def _terminations(self, contacts: _Contacts, progress: _Progress) -> _Ends:
+        """Who ends this step and why; sets their outcome."""
+        cfg = self.config
+        terminated = progress.reached_goal.copy()
+        for i in np.flatnonzero(progress.reached_goal):
             self.outcome[i] = "arrived"
         if cfg.collision_terminates:
-            crashed = self.active & ~reached_goal & ((new_robot + new_static) > 0)
+            crashed = (self.active & ~progress.reached_goal
+                       & ((contacts.robot + contacts.static) > 0))
             for i in np.flatnonzero(crashed):
                 self.outcome[i] = "collided"
             terminated |= crashed
-        truncate = self.cycle >= cfg.max_cycles
-        self._sense()
+        if self.cycle >= cfg.max_cycles:
+            truncated = self.active & ~terminated
+            for i in np.flatnonzero(truncated):
+                self.outcome[i] = "timeout"
+        else:
+            truncated = np.zeros(self.n, dtype=bool)
+        return _Ends(terminated, truncated)
 
+    def _assemble(self, stepping: np.ndarray, terms: dict[str, np.ndarray],
+                  rewards_arr: np.ndarray, ends: _Ends, contacts: _Contacts) -> tuple[
+        dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """The per-agent dicts `step` returns, for the robots that stepped."""
         obs = self._observe(stepping)
         rewards, terms_out, truncs, infos = {}, {}, {}, {}
         terms_l = {k: v.tolist() for k, v in terms.items()}
@@ -313,23 +387,23 @@ class MultiRobotEnv(ParallelEnv):
         for i in stepping:
             agent = self.possible_agents[i]
             rewards[agent] = rewards_l[i]
-            terms_out[agent] = bool(terminated[i])
-            truncs[agent] = bool(truncate and not terminated[i])
-            if truncs[agent]:
-                self.outcome[i] = "timeout"
-            infos[agent] = self._info(i, terms_l, new_robot[i], new_static[i])
-        for i in stepping:
-            if terminated[i] or truncate:
-                self.active[i] = False
-                self.world.remove_robot(int(i))
-        self.agents = [a for a in self.agents if self.active[self.agent_index[a]]]
-        if self.render_mode == "human":
-            self.render()
+            terms_out[agent] = bool(ends.terminated[i])
+            truncs[agent] = bool(ends.truncated[i])
+            infos[agent] = self._info(i, terms_l, contacts.robot[i], contacts.static[i])
         return obs, rewards, terms_out, truncs, infos
 
+    def _retire(self, ends: _Ends) -> None:
+        """Robots that ended leave `agents` and the physics."""
+        for i in np.flatnonzero(ends.terminated | ends.truncated):
+            self.active[i] = False
+            self.world.remove_robot(int(i))
+        self.agents = [a for a in self.agents if self.active[self.agent_index[a]]]
+
     # --- sensing and observations -------------------------------------------------------------
-    def _robot_primitives(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Scene primitives for the lidar: static ones plus every active robot's footprint."""
+    def scene_primitives(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """What the lidar sees now: (segments (S, 4), their owners (S,), circles (C, 3), their
+        owners (C,)); the static scene (owner -1) plus every active robot's footprint (owner:
+        the robot's index). Arrays may be shared with the env: do not write to them."""
         act = self.active
         ci = np.flatnonzero(self._circle_robot & act)
         n_sc = len(self._static_circles)
@@ -358,7 +432,7 @@ class MultiRobotEnv(ParallelEnv):
         if self.lidar.due(self.time, self.scan_time):
             idx = np.flatnonzero(self.active)
             if len(idx):
-                segs, so, circles, co = self._robot_primitives()
+                segs, so, circles, co = self.scene_primitives()
                 # owner ids must be relative to the scanning subset
                 remap = np.full(self.n + 1, -1)
                 remap[idx] = np.arange(len(idx))
@@ -412,6 +486,35 @@ class MultiRobotEnv(ParallelEnv):
                 active=bool(self.active[i]),
             )
         return out
+
+    def team_state(self) -> TeamState:
+        """Read-only ground truth of the whole team now (see `mrenv.team.TeamState`)."""
+        if not hasattr(self, "tasks"):
+            raise MrenvError("team_state() called before reset(); call reset() first")
+        tk = self.tasks
+        return TeamState(
+            time=self.time,
+            cycle=self.cycle,
+            possible_agents=tuple(self.possible_agents),
+            positions=readonly_copy(self.pos),
+            velocities=readonly_copy(self.vel),
+            accelerations=readonly_copy(self.acc),
+            headings=readonly_copy(self.heading),
+            omegas=readonly_copy(self.omega),
+            # constants of the env or of the episode: read-only views, no copy
+            radius=readonly(self._radius.view()),
+            extent=readonly(self._extent.view()),
+            is_box=readonly(self._box_mask.view()),
+            active=readonly_copy(self.active),
+            outcomes=tuple(self.outcome),
+            robot_contacts=readonly_copy(self.robot_contacts),
+            static_contacts=readonly_copy(self.static_contacts),
+            waypoints=readonly(tk.points.view()),
+            waypoint_count=readonly(tk.count.view()),
+            waypoint_index=readonly_copy(tk.index),
+            arrival=readonly_copy(tk.arrival),
+            lateness=readonly(tk.arrival - tk.points[..., 2]),
+        )
 
     def waypoints(self, agent: str) -> np.ndarray:
         """The full (W, 3) waypoints x, y, t of an agent (the observation shows the next few)."""

@@ -18,7 +18,7 @@ Every robot's observation is one flat `Box(float32)` vector in world-frame SI un
 | `peers` | (K, 11) | nearest heard peers: see `mrenv.sensors.PEER_FIELDS` |
 
 The layout also carries the static facts a consumer needs to decode it: ray angles relative to
-the heading and the lidar range.
+the heading, the lidar range and the control period `dt`.
 """
 
 from __future__ import annotations
@@ -43,11 +43,15 @@ class ObservationLayout:
     max_peers: int
     ray_angles: tuple[float, ...]
     lidar_range: float
+    dt: float = 0.04
+    """Control period (s): the env's `config.dt`; the time between two observations."""
     fields: tuple[tuple[str, tuple[int, ...]], ...] = field(init=False)
     slices: dict[str, slice] = field(init=False, compare=False, repr=False)
     size: int = field(init=False)
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"ObservationLayout.dt = {self.dt!r}; allowed: a finite value > 0")
         spec: tuple[tuple[str, tuple[int, ...]], ...] = (
             ("time", (1,)),
             ("position", (2,)),

@@ -55,24 +55,29 @@ class Snapshot:
 
 
 def snapshot(env: Any, with_lidar: bool = True) -> Snapshot:
-    """Snapshot of a `MultiRobotEnv` (reads ground truth; for drawing and recording only)."""
+    """Snapshot of a `MultiRobotEnv` or a PettingZoo wrapper of one (its ground truth, from
+    `team_state()`; for drawing and recording only)."""
+    from mrenv.team import base_env
+
+    env = base_env(env)
     spec = env.scenario_spec
+    team = env.team_state()
     return Snapshot(
-        time=float(env.time),
+        time=float(team.time),
         bounds=tuple(spec.bounds),
         walls=spec.walls,
         circles=spec.circles,
         polygons=spec.polygons,
-        positions=env.pos.copy(),
-        headings=env.heading.copy(),
-        extents=env._extent,
-        is_box=env._is_box.astype(bool),
-        active=env.active.copy(),
-        waypoints=tuple(env.tasks.points[i, : env.tasks.count[i]] for i in range(env.n)),
-        waypoint_index=env.tasks.index.copy(),
+        positions=team.positions,
+        headings=team.headings,
+        extents=team.extent,
+        is_box=team.is_box,
+        active=team.active,
+        waypoints=tuple(team.route(i) for i in range(team.num_robots)),
+        waypoint_index=team.waypoint_index,
         lidar=env.scan.copy() if with_lidar else None,
         ray_angles=np.asarray(env.layout.ray_angles) if with_lidar else None,
-        contacts=int(env.robot_contacts.sum() + env.static_contacts.sum()),
+        contacts=int(team.robot_contacts.sum() + team.static_contacts.sum()),
     )
 
 

@@ -16,6 +16,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from mrenv.team import base_env
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -144,8 +146,11 @@ def rollout(
     record: bool = False,
     max_steps: int | None = None,
 ) -> EpisodeResult:
-    """Run one episode of `env` (a `MultiRobotEnv`) and measure it.
+    """Run one episode of `env` (a `MultiRobotEnv`, or a PettingZoo parallel wrapper of one) and
+    measure it.
 
+    The episode is driven through `env` (so wrappers see every reset and step and the policies
+    get the observations they return); the metrics come from the base env's `team_state()`.
     `policies` is a dict agent -> Policy, a single Policy shared by every robot (stateless ones
     only), or a factory agent -> Policy. Each policy is reset with `seed + robot index`. A policy
     that has `overlay()` gets it drawn when the env renders. `record=True` keeps a snapshot of
@@ -153,8 +158,9 @@ def rollout(
     """
     from mrenv.render import snapshot
 
+    base = base_env(env)
     obs, _ = env.reset(seed=seed)
-    agents = list(env.possible_agents)
+    agents = list(base.possible_agents)
     if isinstance(policies, Mapping):
         missing = [a for a in agents if a not in policies]
         if missing:
@@ -167,19 +173,20 @@ def rollout(
     for i, a in enumerate(agents):
         pol[a].reset(None if seed is None else seed + i)
 
-    n = env.n
-    radius = env._radius
+    team = base.team_state()
+    n = team.num_robots
+    radius = team.radius
     min_sep = np.full(n, np.inf)
     path = np.zeros(n)
-    start = env.pos.copy()
+    start = team.positions
     acc_hist: list[np.ndarray] = []
     active_hist: list[np.ndarray] = []
-    frames = [snapshot(env)] if record else []
+    frames = [snapshot(base)] if record else []
     decide = 0.0
     decisions = 0
     steps = 0
     t_wall = time.perf_counter()
-    limit = max_steps if max_steps is not None else env.config.max_cycles
+    limit = max_steps if max_steps is not None else base.config.max_cycles
     while env.agents and steps < limit:
         actions = {}
         t0 = time.perf_counter()
@@ -187,34 +194,36 @@ def rollout(
             actions[a] = pol[a].act(obs[a])
         decide += time.perf_counter() - t0
         decisions += len(actions)
-        if env.render_mode is not None:  # overlays only matter to a renderer
+        if base.render_mode is not None:  # overlays only matter to a renderer
             overlays = {a: pol[a].overlay() for a in env.agents if hasattr(pol[a], "overlay")}
             if overlays:
-                env.set_overlays(overlays)
-        was_active = env.active.copy()
-        prev = env.pos.copy()
+                base.set_overlays(overlays)
+        was_active = team.active
+        prev = team.positions
         obs, _, _, _, _ = env.step(actions)
         steps += 1
-        path += np.where(was_active, np.hypot(*(env.pos - prev).T), 0.0)
+        team = base.team_state()
+        path += np.where(was_active, np.hypot(*(team.positions - prev).T), 0.0)
         min_sep = np.minimum(min_sep, np.where(was_active, _pairwise_gap(
-            env.pos, radius, was_active), np.inf))
-        acc_hist.append(env.acc.copy())
+            team.positions, radius, was_active), np.inf))
+        acc_hist.append(team.accelerations)
         active_hist.append(was_active)
         if record:
-            frames.append(snapshot(env))
+            frames.append(snapshot(base))
     wall = time.perf_counter() - t_wall
 
     robots = []
     acc = np.array(acc_hist) if acc_hist else np.zeros((0, n, 2))
     act = np.array(active_hist) if active_hist else np.zeros((0, n), dtype=bool)
+    arrived_all = team.arrived
     for i, a in enumerate(agents):
-        wps = env.waypoints(a)
-        arrived = bool(env.tasks.done[i])
-        collisions = int(env.robot_contacts[i] + env.static_contacts[i])
-        lateness = [float(x) for x in env.tasks.lateness(i)]
+        wps = team.route(i)
+        arrived = bool(arrived_all[i])
+        collisions = int(team.robot_contacts[i] + team.static_contacts[i])
+        lateness = [float(x) for x in team.route_lateness(i)]
         steps_i = act[:, i]
         if steps_i.sum() >= 3:
-            jerk = np.diff(acc[steps_i, i], axis=0) / env.config.dt
+            jerk = np.diff(acc[steps_i, i], axis=0) / base.config.dt
             rms_jerk = float(np.sqrt(np.mean(np.sum(jerk**2, axis=1))))
         else:
             rms_jerk = 0.0
@@ -223,19 +232,19 @@ def rollout(
             agent=a,
             success=arrived and collisions == 0,
             arrived=arrived,
-            outcome=env.outcome[i],
-            robot_collisions=int(env.robot_contacts[i]),
-            static_collisions=int(env.static_contacts[i]),
+            outcome=team.outcomes[i],
+            robot_collisions=int(team.robot_contacts[i]),
+            static_collisions=int(team.static_contacts[i]),
             min_separation=float(min_sep[i]),
-            time_to_goal=float(env.tasks.arrival[i, env.tasks.count[i] - 1]),
+            time_to_goal=float(team.arrival[i, team.waypoint_count[i] - 1]),
             lateness=lateness,
             path_length=float(path[i]),
             straight_line=float(np.sum(np.hypot(*np.diff(pts, axis=0).T))),
             rms_jerk=rms_jerk,
-            timeout=not arrived and env.outcome[i] in ("timeout", "running"),
+            timeout=not arrived and team.outcomes[i] in ("timeout", "running"),
         ))
     return EpisodeResult(
-        scenario=env.scenario_name, seed=seed, num_robots=n, steps=steps, duration=env.time,
+        scenario=base.scenario_name, seed=seed, num_robots=n, steps=steps, duration=team.time,
         robots=robots, decision_time_s=decide / max(decisions, 1), wall_time_s=wall,
         frames=frames,
     )
