@@ -24,6 +24,7 @@ from mrenv.env import MultiRobotEnv, RobotState
 from mrenv.errors import ActionError, ConfigError, MrenvError, ScenarioError
 from mrenv.observation import ObservationLayout
 from mrenv.scenarios import scenario_names
+from mrenv.team import TeamState, base_env
 
 __version__ = "0.1.0"
 
@@ -63,6 +64,6 @@ from mrenv.rollout import EpisodeResult, Policy, RandomPolicy, rollout  # noqa: 
 __all__ = [
     "ROBOT_PRESETS", "ActionError", "ConfigError", "EnvConfig", "EpisodeResult", "LidarConfig",
     "LinkConfig", "MrenvError", "MultiRobotEnv", "ObservationLayout", "Policy", "RandomPolicy",
-    "RewardConfig", "RobotSpec", "RobotState", "ScenarioError", "env", "parallel_env",
-    "robot_spec", "rollout", "scenario_names",
+    "RewardConfig", "RobotSpec", "RobotState", "ScenarioError", "TeamState", "base_env", "env",
+    "parallel_env", "robot_spec", "rollout", "scenario_names",
 ]

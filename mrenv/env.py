@@ -89,6 +89,10 @@ class MultiRobotEnv(ParallelEnv):
     `waypoint_index`, `contacts` (robot / static contacts that began this step) and
     `reward_terms`.
 
+    **Ground truth** for evaluation and drawing: `team_state()` (a read-only `TeamState`:
+    kinematics, sizes, contacts, outcomes and waypoint progress of every robot), also through
+    wrappers with `mrenv.base_env(wrapped).team_state()`.
+
     **Seeding** all randomness (scenario sampling, sensor noise, link dropout) comes from the
     generator seeded by `reset(seed=...)`; the same seed and actions give bit-identical episodes.
     """

@@ -147,8 +147,8 @@ def test_pickle_after_rendering_drops_the_renderer_only():
     env.reset(seed=0)
     env.step({a: np.array([1.0, 0.0]) for a in env.agents})
     frame = env.render()
-    copy = pickle.loads(pickle.dumps(env))
-    assert copy._renderer is None and env._renderer is not None
+    copy = pickle.loads(pickle.dumps(env))  # would raise if the pygame renderer went along
     np.testing.assert_array_equal(copy.render(), frame)
+    np.testing.assert_array_equal(env.render(), frame)  # the original keeps drawing
     copy.close()
     env.close()

@@ -86,7 +86,7 @@ def test_fields_match_env_state(stepped):
         assert f["lidar_age"][0] == 0.0
         # waypoints: the next ones from env.waypoints(), time left = stamp - time
         wps = env.waypoints(agent)
-        nxt = int(env.tasks.index[i])
+        nxt = int(env.team_state().waypoint_index[i])
         w = lay.waypoints(obs[agent])
         for k in range(2):
             if nxt + k < len(wps):

@@ -18,7 +18,7 @@ def test_starts_are_clear_and_tasks_well_formed(scenario):
                                  team=("asctec_firefly", "turtlebot3_waffle") * 3)
         env.reset(seed=seed)
         spec = env.scenario_spec
-        r = env._radius
+        r = env.team_state().radius
         d = np.hypot(*(spec.starts[:, None] - spec.starts[None]).transpose(2, 0, 1))
         np.fill_diagonal(d, np.inf)
         assert (d >= r[:, None] + r[None, :]).all()
@@ -71,11 +71,12 @@ def test_obstacle_field_keeps_clearance():
     env = mrenv.parallel_env("obstacle_field", num_robots=4, num_obstacles=12)
     env.reset(seed=3)
     spec = env.scenario_spec
+    radius = env.team_state().radius
     assert len(spec.circles) + len(spec.polygons) == 12
     for pts in (spec.starts, np.array([w[-1, :2] for w in spec.waypoints])):
         for c in spec.circles:
-            assert (np.hypot(*(pts - c[:2]).T) > c[2] + env._radius).all()
+            assert (np.hypot(*(pts - c[:2]).T) > c[2] + radius).all()
         for poly in spec.polygons:
             centre = poly.mean(axis=0)
             bound = np.hypot(*(poly - centre).T).max()
-            assert (np.hypot(*(pts - centre).T) > bound + env._radius).all()
+            assert (np.hypot(*(pts - centre).T) > bound + radius).all()

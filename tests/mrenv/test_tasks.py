@@ -24,11 +24,13 @@ def test_single_robot_reaches_goal_and_leaves():
                for s in trace[:-1] for t in [s[2]])
     assert np.hypot(*(env.pos[0] - [-2.0, 0.0])) <= env.config.goal_tolerance
     # lateness = arrival time - stamp (4 s for 4 m at half of 2 m/s); 1.5 m/s cruise is early
-    late = env.tasks.lateness(0)
+    team = env.team_state()
+    late = team.route_lateness(0)
     assert late.shape == (1,)
     assert late[0] == pytest.approx(env.time - 4.0)
     assert -2.0 < late[0] < 0.0
-    assert env.tasks.arrival[0, 0] == env.time
+    assert team.arrival[0, 0] == env.time
+    assert team.arrived.tolist() == [True] and team.outcomes == ("arrived",)
     with pytest.raises(mrenv.ActionError, match="reset"):
         env.step({})
 
@@ -39,7 +41,8 @@ def test_two_robots_swap_and_both_arrive():
     assert env.outcome == ["arrived", "arrived"]
     assert env.robot_contacts.tolist() == [0, 0] and env.static_contacts.tolist() == [0, 0]
     assert len(trace) < 250
-    assert np.isfinite(env.tasks.lateness(0)).all() and np.isfinite(env.tasks.lateness(1)).all()
+    team = env.team_state()
+    assert np.isfinite(team.route_lateness(0)).all() and np.isfinite(team.route_lateness(1)).all()
     # each robot's termination step reported it, and it got no entries afterwards
     for agent in env.possible_agents:
         k = next(k for k, s in enumerate(trace) if s[2].get(agent))
@@ -54,9 +57,10 @@ def test_multi_waypoint_route_in_order():
     assert len(wps) == 3
     idx = [s[4]["robot_0"]["waypoint_index"] for s in trace]
     assert idx[-1] == 3 and (np.diff(idx) >= 0).all() and set(idx) >= {0, 1, 2, 3}
-    arrival = env.tasks.arrival[0, :3]
+    team = env.team_state()
+    arrival = team.arrival[0, :3]
     assert (np.diff(arrival) > 0).all()
-    np.testing.assert_allclose(env.tasks.lateness(0), arrival - wps[:, 2])
+    np.testing.assert_allclose(team.route_lateness("robot_0"), arrival - wps[:, 2])
     # the arrival reward counts each waypoint, the last double
     arrivals = [s[4]["robot_0"]["reward_terms"]["arrival"] for s in trace]
     assert sorted(a for a in arrivals if a)[-3:] == [1.0, 1.0, 2.0]
