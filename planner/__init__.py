@@ -2,12 +2,39 @@
 
     import mrenv, planner
     env = mrenv.parallel_env("intersection", num_robots=8)
-    policies = planner.make_policies(env, planner.PlannerConfig.paper())
+    policies = planner.make_policies(env)  # PlannerConfig(): the best preset
     result = mrenv.rollout(env, policies, seed=0)
 """
 
-from planner.config import PlannerConfig
+from planner.config import (
+    CostConfig,
+    DeadlockConfig,
+    FallbackConfig,
+    PerceptionConfig,
+    PlannerConfig,
+    RegionConfig,
+    SolverConfig,
+    TrackingConfig,
+    TrajectoryConfig,
+    WaypointConfig,
+)
 from planner.mpc import UnicycleMPC
 from planner.policy import Plan, PlanStats, QPPlanner, make_policies
 
-__all__ = ["Plan", "PlanStats", "PlannerConfig", "QPPlanner", "UnicycleMPC", "make_policies"]
+__all__ = [
+    "CostConfig",
+    "DeadlockConfig",
+    "FallbackConfig",
+    "PerceptionConfig",
+    "Plan",
+    "PlanStats",
+    "PlannerConfig",
+    "QPPlanner",
+    "RegionConfig",
+    "SolverConfig",
+    "TrackingConfig",
+    "TrajectoryConfig",
+    "UnicycleMPC",
+    "WaypointConfig",
+    "make_policies",
+]

@@ -1,134 +1,89 @@
-"""PlannerConfig: every setting of the QP planner, with the paper's numbers as a preset."""
+"""PlannerConfig: every setting of the QP planner, in one section per component.
+
+    PlannerConfig()                          # = PlannerConfig.preset("best")
+    PlannerConfig.paper()                    # = PlannerConfig.preset("paper"), the paper's method
+    cfg.replace(solver={"row_selection": False}, deadlock=DeadlockConfig(rule="none"))
+    PlannerConfig.from_dict({"regions": {"mode": "supporting"}}).to_dict()
+
+Each section is a frozen dataclass that validates itself; `QPPlanner` resolves each into one
+component when it is built (a region builder, a waypoint term, a solver, a fallback ladder, a
+deadlock rule, a tracker), so `act` does not re-check options. Times in s, distances in m.
+"""
 
 from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal, get_args, get_type_hints
 
 from mrenv.config import check, check_non_negative, check_positive, from_dict
 from mrenv.errors import ConfigError
 
-_CHOICES = {
-    "basis": ("polynomial", "bezier"),
-    "prediction": ("constant_acceleration", "constant_velocity", "paper"),
-    "region_mode": ("supporting", "buffered"),
-    "limit_norm": ("box", "octagon"),
-    "waypoint_mode": ("equality", "soft"),
-    "backend": ("proxsuite", "daqp"),
-    "initial_acceleration": ("measured", "plan", "free"),
-    "dd_tracker": ("mpc", "offset"),
-}
+Basis = Literal["polynomial", "bezier"]
+InitialAcceleration = Literal["measured", "plan", "free"]
+LimitNorm = Literal["box", "octagon"]
+WaypointMode = Literal["equality", "soft"]
+RegionMode = Literal["supporting", "buffered"]
+Prediction = Literal["constant_acceleration", "constant_velocity", "paper"]
+Backend = Literal["proxsuite", "daqp"]
+DeadlockRule = Literal["none", "right_hand"]
+DiffDriveTracker = Literal["mpc", "offset"]
+
+
+def _check_choices(section: Any) -> None:
+    """Every `Literal`-typed field of a section holds one of its allowed values."""
+    hints = get_type_hints(type(section))
+    for f in fields(section):
+        allowed = get_args(hints[f.name]) if getattr(hints[f.name], "__origin__", None) \
+            is Literal else ()
+        value = getattr(section, f.name)
+        if allowed and value not in allowed:
+            raise ConfigError(f"{type(section).__name__}.{f.name} = {value!r}; "
+                              f"allowed: {list(allowed)}")
+
+
+def _check_numbers(section: Any, positive: tuple[str, ...] = (),
+                   non_negative: tuple[str, ...] = ()) -> None:
+    where = type(section).__name__
+    for key in positive:
+        check_positive(where, key, getattr(section, key))
+    for key in non_negative:
+        check_non_negative(where, key, getattr(section, key))
 
 
 @dataclass(frozen=True)
-class PlannerConfig:
-    """Settings of `QPPlanner`. Times in s, distances in m.
+class TrajectoryConfig:
+    """The plan's parametrisation and sampling (eq. 10-11, 19-21).
 
-    Trajectory: one polynomial of degree 2n-1 per axis over `horizon` (eq. 10-11), or with
-    `basis='bezier'` `bezier_segments` Bezier pieces whose control points carry the safety
-    constraints (safe between samples, the paper's future work). Samples every `tau` for the peer
-    prediction, the safe regions (eq. 20) and the derivative limits (eq. 21).
-
-    Costs (eq. 12-18): `q_nm1` and `q_n` weigh the integrated squared (n-1)th and nth derivatives;
-    `q_final` the terminal position toward the target waypoint (`q_final_vel` the terminal
-    velocity when the target is the goal); `q_obs`, `k_p` and `obstacle_threshold` the obstacle
-    potential. `initial_acceleration`: the initial state pins the measured acceleration
-    ('measured', the paper's state x = [p v a]), the previous plan's ('plan') or none ('free';
-    a measured acceleration the plan cannot undo within one sample makes the QP infeasible, as
-    measured with the rate-limited differential drive).
-    `waypoint_mode='equality'` pins waypoints whose time is inside the horizon (eq. 19);
-    'soft' penalises them with `q_waypoint` instead.
-
-    `row_selection`: solve on the rows that can be active and check the rest (exact, see
-    `planner.row_selection`): a one-sided row (a polytope face) starts in the working set when
-    its slack at the previous plan is below `row_keep_distance` (m), a two-sided one (a limit)
-    when it uses more than half its range.
-
-    Fallback ladder when the QP fails: follow the previous plan for at most `hold_time` (with
-    `check_previous`, only while it still lies in the current safe regions), then re-solve with
-    the derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours).
-    `deadlock_time > 0` turns on a right-hand rule: a robot stuck that long aims
-    `deadlock_angle` rad to the right of its target for that long; with `deadlock_wall_aware`
-    to the left when a lidar circle comes within `deadlock_wall_clearance` of the right-hand
-    aim 1 m ahead and the left is clearer.
-
-    Tracking: holonomic robots use PD (`kp`, `kd`) plus the plan's acceleration. Differential
-    drive robots use `dd_tracker`: 'mpc' (the paper's: a unicycle MPC over `mpc_horizon` at
-    steps of `mpc_step`, on the same backend; the offset-point law if its QP fails) or 'offset'
-    (the offset-point law alone, offset `dd_lookahead`, gain `kp / 3`).
+    One polynomial of degree 2n-1 per axis over `horizon`, or with `basis='bezier'`
+    `bezier_segments` Bezier pieces whose control points carry the safety constraints (safe
+    between samples too, the paper's future work). Samples every `tau` for the peer prediction,
+    the safe regions (eq. 20) and the derivative limits (eq. 21); `limit_norm` 'box' bounds each
+    axis (the paper), 'octagon' approximates the norm bound. `initial_acceleration`: the initial
+    state pins the measured acceleration ('measured', the paper's x = [p v a]), the previous
+    plan's ('plan') or none ('free').
     """
 
     n: int = 3
     horizon: float = 3.0
     tau: float = 0.1
-    basis: str = "polynomial"
+    basis: Basis = "polynomial"
     bezier_segments: int = 3
-    q_nm1: float = 1.0
-    q_n: float = 0.1
-    q_final: float = 20.0
-    q_final_vel: float = 5.0
-    q_obs: float = 1.0
-    k_p: float = 4.0
-    obstacle_threshold: float = 0.75
-    q_waypoint: float = 50.0
-    waypoint_mode: str = "equality"
-    initial_acceleration: str = "measured"
-    prediction: str = "constant_acceleration"
-    region_mode: str = "supporting"
-    region_reach: float = 8.0
-    safety_margin: float = 0.05
-    obstacle_hyperplanes: bool = False
-    limit_norm: str = "box"
-    max_circles: int = 12
-    split_jump: float = 0.3
-    max_cluster_length: float = 0.0
-    backend: str = "proxsuite"
-    row_selection: bool = False
-    row_keep_distance: float = 0.3
-    hold_time: float = 0.4
-    check_previous: bool = False
-    deadlock_time: float = 0.0
-    deadlock_angle: float = 0.8
-    deadlock_wall_aware: bool = True
-    deadlock_wall_clearance: float = 0.5
-    relax_factor: float = 1.5
-    kp: float = 6.0
-    kd: float = 4.0
-    dd_tracker: str = "mpc"
-    mpc_horizon: float = 2.0
-    mpc_step: float = 0.1
-    dd_lookahead: float = 0.1
+    initial_acceleration: InitialAcceleration = "plan"
+    limit_norm: LimitNorm = "octagon"
 
     def __post_init__(self) -> None:
-        for key, allowed in _CHOICES.items():
-            value = getattr(self, key)
-            if value not in allowed:
-                raise ConfigError(f"PlannerConfig.{key} = {value!r}; allowed: {list(allowed)}")
+        _check_choices(self)
         if not (isinstance(self.n, int) and self.n >= 2):
-            raise ConfigError(f"PlannerConfig.n = {self.n!r}; allowed: an int >= 2 "
+            raise ConfigError(f"TrajectoryConfig.n = {self.n!r}; allowed: an int >= 2 "
                               "(degree 2n-1 >= 3 to pin position, velocity and acceleration)")
-        for key in ("horizon", "tau", "k_p", "relax_factor", "region_reach", "dd_lookahead",
-                    "mpc_horizon", "mpc_step"):
-            check_positive("PlannerConfig", key, getattr(self, key))
-        if self.mpc_step > self.mpc_horizon:
-            raise ConfigError(f"PlannerConfig.mpc_step = {self.mpc_step} exceeds "
-                              f"mpc_horizon = {self.mpc_horizon}")
-        if self.mpc_horizon > self.horizon:
-            raise ConfigError(f"PlannerConfig.mpc_horizon = {self.mpc_horizon} exceeds the plan's "
-                              f"horizon = {self.horizon}")
+        _check_numbers(self, positive=("horizon", "tau"))
         if self.tau > self.horizon:
-            raise ConfigError(f"PlannerConfig.tau = {self.tau} exceeds horizon = {self.horizon}")
-        for key in ("deadlock_time", "deadlock_angle", "q_nm1", "q_n", "q_final", "q_final_vel",
-                    "q_obs", "q_waypoint", "obstacle_threshold", "safety_margin", "hold_time",
-                    "kp", "kd", "deadlock_wall_clearance", "split_jump", "max_cluster_length",
-                    "row_keep_distance"):
-            check_non_negative("PlannerConfig", key, getattr(self, key))
-        check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PlannerConfig",
-              "max_circles", self.max_circles, "an int >= 0")
+            raise ConfigError(f"TrajectoryConfig.tau = {self.tau} exceeds "
+                              f"horizon = {self.horizon}")
         check(isinstance(self.bezier_segments, int) and self.bezier_segments >= 1,
-              "PlannerConfig", "bezier_segments", self.bezier_segments, "an int >= 1")
+              "TrajectoryConfig", "bezier_segments", self.bezier_segments, "an int >= 1")
 
     @property
     def degree(self) -> int:
@@ -138,39 +93,269 @@ class PlannerConfig:
     def num_samples(self) -> int:
         return int(round(self.horizon / self.tau))
 
+
+@dataclass(frozen=True)
+class CostConfig:
+    """Weights of the objective (eq. 12-18): `q_nm1` and `q_n` the integrated squared (n-1)th
+    and nth derivatives, `q_final` the terminal position toward the target (`q_final_vel` the
+    terminal velocity when the target is the goal), `q_obs`, `k_p` and `obstacle_threshold` the
+    obstacle potential."""
+
+    q_nm1: float = 1.0
+    q_n: float = 0.1
+    q_final: float = 20.0
+    q_final_vel: float = 5.0
+    q_obs: float = 1.0
+    k_p: float = 4.0
+    obstacle_threshold: float = 0.75
+
+    def __post_init__(self) -> None:
+        _check_numbers(self, positive=("k_p",),
+                       non_negative=("q_nm1", "q_n", "q_final", "q_final_vel", "q_obs",
+                                     "obstacle_threshold"))
+
+
+@dataclass(frozen=True)
+class WaypointConfig:
+    """Waypoints stamped inside the horizon: pinned as equalities (eq. 19, `mode='equality'`)
+    or pulled toward with weight `q_waypoint` (`mode='soft'`)."""
+
+    mode: WaypointMode = "soft"
+    q_waypoint: float = 50.0
+
+    def __post_init__(self) -> None:
+        _check_choices(self)
+        _check_numbers(self, non_negative=("q_waypoint",))
+
+
+@dataclass(frozen=True)
+class RegionConfig:
+    """Safe regions (section V). `mode='supporting'` (the paper): per sample time, separating
+    hyperplanes between the ego's reference and each predicted peer (`prediction`, eq. 2).
+    'buffered': reciprocal buffered Voronoi cells from both robots' positions now, the same
+    polytope at every sample. Sizes grow by `safety_margin`; `obstacle_hyperplanes` adds one
+    face per lidar circle; `reach` bounds the region with a box."""
+
+    mode: RegionMode = "buffered"
+    prediction: Prediction = "constant_acceleration"
+    reach: float = 8.0
+    safety_margin: float = 0.05
+    obstacle_hyperplanes: bool = True
+
+    def __post_init__(self) -> None:
+        _check_choices(self)
+        _check_numbers(self, positive=("reach",), non_negative=("safety_margin",))
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Lidar to obstacle circles (section IV): clusters split at range jumps over `split_jump`
+    and into pieces no longer than `max_cluster_length` (0: no limit), the nearest
+    `max_circles` kept."""
+
+    max_circles: int = 12
+    split_jump: float = 0.3
+    max_cluster_length: float = 0.6
+
+    def __post_init__(self) -> None:
+        _check_numbers(self, non_negative=("split_jump", "max_cluster_length"))
+        check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PerceptionConfig",
+              "max_circles", self.max_circles, "an int >= 0")
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """The QP backend and row selection (`planner.row_selection`, exact): a one-sided row starts
+    in the working set when its slack at the previous plan is below `row_keep_distance`, a
+    two-sided one when it uses more than half its range."""
+
+    backend: Backend = "daqp"
+    row_selection: bool = True
+    row_keep_distance: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check_choices(self)
+        _check_numbers(self, non_negative=("row_keep_distance",))
+
+
+@dataclass(frozen=True)
+class FallbackConfig:
+    """The ladder when the QP fails: follow the previous plan for at most `hold_time` (with
+    `check_previous` only while it still lies in the current regions), then re-solve with the
+    derivative limits relaxed by `relax_factor` (the paper's two steps), then brake (ours)."""
+
+    hold_time: float = 0.4
+    check_previous: bool = True
+    relax_factor: float = 1.5
+
+    def __post_init__(self) -> None:
+        _check_numbers(self, positive=("relax_factor",), non_negative=("hold_time",))
+
+
+@dataclass(frozen=True)
+class DeadlockConfig:
+    """`rule='right_hand'` (ours): a robot nearly still for `time` while its target is over a
+    metre away aims `angle` rad to the right of its target for `time`; with `wall_aware` to the
+    left when a lidar circle comes within `wall_clearance` of the right-hand aim 1 m ahead and
+    the left is clearer."""
+
+    rule: DeadlockRule = "right_hand"
+    time: float = 1.0
+    angle: float = 0.8
+    wall_aware: bool = True
+    wall_clearance: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_choices(self)
+        _check_numbers(self, positive=("time",), non_negative=("angle", "wall_clearance"))
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Plan to action. Holonomic: PD (`kp`, `kd`) plus the plan's acceleration. Differential
+    drive: `diff_drive='mpc'` (the paper's unicycle MPC over `mpc_horizon` at steps of
+    `mpc_step`, on the solver's backend; the offset-point law when its QP fails) or 'offset'
+    (the offset-point law alone, offset `lookahead`, gain `kp / 3`)."""
+
+    kp: float = 6.0
+    kd: float = 4.0
+    diff_drive: DiffDriveTracker = "mpc"
+    mpc_horizon: float = 2.0
+    mpc_step: float = 0.1
+    lookahead: float = 0.1
+
+    def __post_init__(self) -> None:
+        _check_choices(self)
+        _check_numbers(self, positive=("mpc_horizon", "mpc_step", "lookahead"),
+                       non_negative=("kp", "kd"))
+        if self.mpc_step > self.mpc_horizon:
+            raise ConfigError(f"TrackingConfig.mpc_step = {self.mpc_step} exceeds "
+                              f"mpc_horizon = {self.mpc_horizon}")
+
+
+SECTIONS: dict[str, type] = {
+    "trajectory": TrajectoryConfig,
+    "costs": CostConfig,
+    "waypoints": WaypointConfig,
+    "regions": RegionConfig,
+    "perception": PerceptionConfig,
+    "solver": SolverConfig,
+    "fallback": FallbackConfig,
+    "deadlock": DeadlockConfig,
+    "tracking": TrackingConfig,
+}
+
+# The paper's method and numbers, as section changes from the defaults (which are `best`).
+_PAPER: dict[str, dict[str, Any]] = {
+    "trajectory": {"initial_acceleration": "measured", "limit_norm": "box"},
+    "waypoints": {"mode": "equality"},
+    "regions": {"mode": "supporting", "obstacle_hyperplanes": False},
+    "perception": {"split_jump": 1e9, "max_cluster_length": 0.0},
+    "solver": {"backend": "proxsuite", "row_selection": False},
+    "fallback": {"check_previous": False},
+    "deadlock": {"rule": "none"},
+}
+PRESETS = ("best", "paper")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of `QPPlanner`, one section per component (see each section's docstring).
+
+    `PlannerConfig()` is the `best` preset; `paper()` the paper's method. Sections take their
+    own dataclass or, in `replace` and `from_dict`, a mapping of the fields to change.
+    """
+
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    costs: CostConfig = field(default_factory=CostConfig)
+    waypoints: WaypointConfig = field(default_factory=WaypointConfig)
+    regions: RegionConfig = field(default_factory=RegionConfig)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    fallback: FallbackConfig = field(default_factory=FallbackConfig)
+    deadlock: DeadlockConfig = field(default_factory=DeadlockConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+    _nested = SECTIONS
+
+    def __post_init__(self) -> None:
+        for name, cls in SECTIONS.items():
+            value = getattr(self, name)
+            if isinstance(value, Mapping):
+                object.__setattr__(self, name, from_dict(cls, value,
+                                                         where=f"PlannerConfig.{name}"))
+            elif not isinstance(value, cls):
+                raise ConfigError(f"PlannerConfig.{name} = {value!r}; allowed: a {cls.__name__}"
+                                  " or a mapping of its fields")
+        if self.tracking.mpc_horizon > self.trajectory.horizon:
+            raise ConfigError(f"TrackingConfig.mpc_horizon = {self.tracking.mpc_horizon} "
+                              f"exceeds the plan's horizon = {self.trajectory.horizon}")
+
+    @classmethod
+    def preset(cls, name: str) -> PlannerConfig:
+        """'best' (our options beyond the paper: reciprocal buffered regions, lidar clusters
+        split at range jumps and into short pieces, obstacles also as hyperplanes, the octagon
+        speed limit, soft waypoints, the previous plan followed only while still safe, the
+        right-hand rule against deadlocks, the initial acceleration from the previous plan, daqp
+        with row selection) or 'paper' (see `paper`)."""
+        if name == "best":
+            return cls()
+        if name == "paper":
+            return cls().replace(**_PAPER)
+        raise ConfigError(f"PlannerConfig.preset({name!r}); allowed: {list(PRESETS)}")
+
     @classmethod
     def paper(cls) -> PlannerConfig:
         """The paper's method and numbers: t_h = 3 s, tau = 0.1 s, obstacle threshold 0.75 m,
         degree 2n-1 polynomial, supporting hyperplanes, per-axis derivative limits, waypoints as
-        equalities, obstacles as a soft cost only, one cluster = one circle (no splitting beyond
-        the no-return gaps), fallback: previous solution then relaxed limits.
+        equalities, obstacles as a soft cost only, one cluster = one circle, proxsuite, fallback:
+        previous solution then relaxed limits.
 
         The forward model is constant-acceleration kinematics p + v t + a t^2 / 2: the paper
-        prints a t^2 (eq. 2), which doubles the acceleration's effect; `prediction='paper'`
-        reproduces it as printed.
+        prints a t^2 (eq. 2), which doubles the acceleration's effect;
+        `regions={'prediction': 'paper'}` reproduces it as printed.
         """
-        return cls(split_jump=1e9, max_cluster_length=0.0)
+        return cls.preset("paper")
 
     @classmethod
     def best(cls) -> PlannerConfig:
-        """Our options beyond the paper: reciprocal (buffered) regions, lidar clusters split at
-        range jumps and into short pieces, obstacles also as hyperplane constraints, the
-        octagon speed limit (a true norm bound), soft waypoints, the previous plan followed
-        only while still safe, a right-hand rule against deadlocks, the initial acceleration
-        taken from the previous plan, the daqp backend (faster and, on the QPs recorded
-        from the planner, more reliable than proxsuite) and row selection (exact, faster)."""
-        return cls(region_mode="buffered", split_jump=0.3, max_cluster_length=0.6,
-                   obstacle_hyperplanes=True, limit_norm="octagon", waypoint_mode="soft",
-                   check_previous=True, deadlock_time=1.0, initial_acceleration="plan",
-                   backend="daqp", row_selection=True)
+        """Our best options (`preset('best')`, the same as `PlannerConfig()`)."""
+        return cls.preset("best")
 
-    def replace(self, **changes: Any) -> PlannerConfig:
+    def replace(self, **sections: Any) -> PlannerConfig:
+        """A copy with sections replaced: a section dataclass replaces it whole, a mapping
+        changes only the fields it names."""
+        unknown = sorted(set(sections) - set(SECTIONS))
+        if unknown:
+            raise ConfigError(f"PlannerConfig.replace: unknown section(s) {unknown}; "
+                              f"allowed: {list(SECTIONS)}")
+        changes = {}
+        for name, value in sections.items():
+            if isinstance(value, Mapping):
+                current = dataclasses.asdict(getattr(self, name))
+                bad = sorted(set(value) - set(current))
+                if bad:
+                    raise ConfigError(f"PlannerConfig.{name}: unknown key(s) {bad}; allowed "
+                                      f"keys are {sorted(current)}")
+                value = from_dict(SECTIONS[name], {**current, **value},
+                                  where=f"PlannerConfig.{name}")
+            changes[name] = value
         return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict; `from_dict(cfg.to_dict()) == cfg`."""
+        return {name: dataclasses.asdict(getattr(self, name)) for name in SECTIONS}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> PlannerConfig:
+        """Build from a nested mapping (sections as mappings); unknown keys raise, and a key
+        that belongs inside a section says which one."""
+        if isinstance(data, Mapping):
+            for key in data:
+                if key not in SECTIONS:
+                    owner = [s for s, c in SECTIONS.items()
+                             if key in {f.name for f in fields(c)}]
+                    hint = f" (it belongs in section {owner[0]!r})" if owner else ""
+                    raise ConfigError(f"PlannerConfig: unknown key {key!r}{hint}; allowed "
+                                      f"sections are {list(SECTIONS)}")
         return from_dict(cls, data)
-
-    @staticmethod
-    def keys() -> list[str]:
-        return [f.name for f in fields(PlannerConfig)]

@@ -1,15 +1,16 @@
 """Lidar scan -> obstacle circles (paper section IV, eq. 1).
 
-Steps, vectorised over the rays (no Python loop over points or clusters):
+`scan_to_circles` is the composition of five stages, each a public function with a small frozen
+result, vectorised over the rays (no Python loop over points or clusters):
 
-1. Points by eq. 1: ``x = x_ego + l cos(theta), y = y_ego + l sin(theta)`` with ``theta`` the
-   world angle of the ray (heading + ray angle). A range ``>= 0.999 max_range`` (or NaN/inf) is
-   a no-return.
-2. Clusters: runs of consecutive returns between no-returns (the paper). Beyond the paper, a run
-   is also split where consecutive points are more than ``split_jump`` apart (an object in front
-   of another), and with a 360 degree field of view the run crossing the last/first ray is one
-   cluster (wrap-around).
-3. Circle of a cluster. First an algebraic least-squares circle fit (Kasa/Bullock, centred
+1. `cluster_scan`. Points by eq. 1: ``x = x_ego + l cos(theta), y = y_ego + l sin(theta)``
+   with ``theta`` the world angle of the ray (heading + ray angle). A range ``>= 0.999
+   max_range`` (or NaN/inf, or negative) is a no-return. Clusters are runs of consecutive
+   returns between no-returns (the paper). Beyond the paper, a run is also split where
+   consecutive points are more than ``split_jump`` apart (an object in front of another), and
+   with a 360 degree field of view the run crossing the last/first ray is one cluster
+   (wrap-around).
+2. `fit_circles`. An algebraic least-squares circle fit per cluster (Kasa/Bullock, centred
    coordinates). It is kept when it looks like a round object seen from outside: at least
    ``min_fit_points`` points, rms residual ``<= fit_tol``, radius ``<= max_fit_radius`` and
    ``<=`` the distance between the cluster's end points (no giant circle for a slightly bent
@@ -17,26 +18,39 @@ Steps, vectorised over the rays (no Python loop over points or clusters):
    and radius of a round obstacle from the visible arc alone, where the centroid or the
    smallest enclosing circle of the arc sit in front of the true centre (by
    ``rho cos(half visible angle)``) and under-estimate the radius.
-   Otherwise (walls, corners, irregular things) the cluster is cut into ``ceil(length /
-   max_cluster_length)`` pieces of equal arc length, so a wall becomes a row of small circles
-   instead of one drastic radius (the paper's stated weakness). A piece's circle is centred at
-   the midpoint of its end points, radius = its farthest point (plus half the ray spacing at
-   that range, so the gaps between rays and pieces are covered). A straight piece thus gets
-   radius ``<= max_cluster_length / 2 + pad``; a right-angle corner its Thales circle.
+3. `cover_clusters`. A fitted cluster is its fitted circle. Any other cluster (walls, corners,
+   irregular things) is cut into ``ceil(length / max_cluster_length)`` pieces of equal arc
+   length, so a wall becomes a row of small circles instead of one drastic radius (the paper's
+   stated weakness). A piece's circle is centred at the midpoint of its end points pushed
+   behind the piece by half its chord, radius = its farthest point (plus half the ray spacing
+   at that range, so the gaps between rays and pieces are covered).
    ``max_cluster_length = 0`` keeps one circle per cluster (the paper).
    Every circle covers all the points it was made from.
-4. A circle all of whose points lie within ``peer_margin`` of a known peer's disc is dropped:
-   peers are handled by hyperplanes (section V-C).
-5. The ``max_circles`` circles nearest to the sensor (by gap to their boundary) are returned.
+4. `drop_peers`. A circle all of whose points lie within ``peer_margin`` of a known peer's disc
+   is dropped: peers are handled by hyperplanes (section V-C).
+5. `keep_nearest`. The ``max_circles`` circles nearest to the sensor (by gap to their
+   boundary), nearest first.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["cluster_labels", "scan_points", "scan_to_circles"]
+__all__ = [
+    "CircleFits",
+    "Circles",
+    "ScanClusters",
+    "cluster_scan",
+    "cover_clusters",
+    "drop_peers",
+    "fit_circles",
+    "keep_nearest",
+    "scan_points",
+    "scan_to_circles",
+]
 
 
 def scan_points(
@@ -64,27 +78,12 @@ def _is_full_circle(angles: np.ndarray) -> bool:
     return float(angles[-1] - angles[0]) + 1.5 * _mean_step(angles) >= 2.0 * math.pi
 
 
-def cluster_labels(
-    hit: np.ndarray, points: np.ndarray, full_circle: bool, split_jump: float
-) -> np.ndarray:
-    """Cluster label ``(R,)`` of each ray, -1 for no-returns (steps 2 of the module docstring).
-
-    Labels count clusters in ray order; with ``full_circle`` the run through the last and the
-    first ray carries the label of the first ray.
-    """
-    hit = np.asarray(hit, dtype=bool)
-    idx, cont, order = _runs(hit, points, full_circle, split_jump)
-    labels = np.full(hit.shape[0], -1, dtype=np.int64)
-    if idx.size == 0:
-        return labels
-    lab = np.cumsum(np.concatenate(([True], ~cont))) - 1
-    labels[idx] = lab
-    if order:  # rotated: renumber so that labels follow the ray order of each run's first ray
-        first_ray = np.full(lab[-1] + 1, hit.shape[0], dtype=np.int64)
-        np.minimum.at(first_ray, lab, idx)
-        rank = np.argsort(np.argsort(first_ray))
-        labels[idx] = rank[lab]
-    return labels
+def _scan_arrays(ranges: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ranges = np.asarray(ranges, dtype=np.float64).reshape(-1)
+    angles = np.asarray(angles, dtype=np.float64).reshape(-1)
+    if ranges.shape != angles.shape:
+        raise ValueError(f"ranges {ranges.shape} and angles {angles.shape} differ")
+    return ranges, angles
 
 
 def _runs(hit, points, full_circle, split_jump):
@@ -114,6 +113,267 @@ def _runs(hit, points, full_circle, split_jump):
     return idx, cont, rotated
 
 
+@dataclass(frozen=True)
+class ScanClusters:
+    """Stage 1: the returns of one scan, point by point in cluster order (``N`` points, ``K``
+    clusters; each cluster's points are contiguous, in sweep order).
+
+    ``rays`` indexes the scan as it was given (before any sorting by angle); ``cont[i]`` says
+    whether point ``i + 1`` continues point ``i``'s cluster; ``first`` / ``stop`` delimit each
+    cluster's points; ``ray_step`` is the mean angle between neighbouring rays.
+    """
+
+    points: np.ndarray  # (N, 2) world-frame end points
+    ranges: np.ndarray  # (N,)
+    rays: np.ndarray  # (N,) int
+    cont: np.ndarray  # (N - 1,) bool
+    starts: np.ndarray  # (N,) bool, True at each cluster's first point
+    label: np.ndarray  # (N,) int, cluster of each point
+    first: np.ndarray  # (K,) int
+    stop: np.ndarray  # (K,) int, one past each cluster's last point
+    origin: np.ndarray  # (2,) sensor position
+    ray_step: float
+    n_rays: int
+
+    @property
+    def n_clusters(self) -> int:
+        """Number of clusters ``K``."""
+        return int(self.first.shape[0])
+
+    @property
+    def counts(self) -> np.ndarray:
+        """Points per cluster ``(K,)``."""
+        return self.stop - self.first
+
+    def ray_labels(self) -> np.ndarray:
+        """Cluster of each ray of the scan as given ``(n_rays,)``, -1 for no-returns."""
+        labels = np.full(self.n_rays, -1, dtype=np.int64)
+        labels[self.rays] = self.label
+        return labels
+
+
+def cluster_scan(
+    ranges: np.ndarray,
+    angles: np.ndarray,
+    max_range: float,
+    position: np.ndarray,
+    heading: float,
+    split_jump: float = 0.3,
+    wrap: bool | None = None,
+) -> ScanClusters:
+    """Stage 1: the scan's returns grouped into clusters.
+
+    Rays are taken in ascending angle (sorted when given otherwise). A cluster is a run of
+    neighbouring returns, split where consecutive points are more than ``split_jump`` apart
+    (``inf``: the paper's runs between no-returns). ``wrap``: whether the first and last rays
+    are neighbours; None detects a 360 degree scan. Clusters are numbered in sweep order,
+    except that a run wrapping through the last and the first ray is cluster 0.
+    """
+    ranges, angles = _scan_arrays(ranges, angles)
+    position = np.asarray(position, dtype=np.float64)[:2]
+    rays = np.arange(ranges.size)
+    if ranges.size > 1 and not (angles[1:] > angles[:-1]).all():
+        rays = np.argsort(angles, kind="stable")
+        ranges, angles = ranges[rays], angles[rays]
+    with np.errstate(invalid="ignore"):
+        hit = np.isfinite(ranges) & (ranges >= 0.0) & (ranges < 0.999 * float(max_range))
+    if hit.any():
+        points = scan_points(ranges, angles, position, heading)
+        full = _is_full_circle(angles) if wrap is None else bool(wrap)
+        idx, cont, _ = _runs(hit, points, full, float(split_jump))
+        starts = np.concatenate(([True], ~cont))
+        points = points[idx]
+    else:  # no returns: no clusters
+        idx, cont, starts, points = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool),
+                                     np.zeros(0, dtype=bool), np.zeros((0, 2)))
+    first = np.flatnonzero(starts)
+    stop = np.empty_like(first)
+    stop[:-1] = first[1:]
+    stop[-1:] = idx.size
+    return ScanClusters(
+        points=points, ranges=ranges[idx], rays=rays[idx], cont=cont, starts=starts,
+        label=np.cumsum(starts) - 1, first=first, stop=stop, origin=position,
+        ray_step=_mean_step(angles), n_rays=int(ranges.size),
+    )
+
+
+@dataclass(frozen=True)
+class CircleFits:
+    """Stage 2: the least-squares circle of each cluster ``(K,)`` and whether it is kept."""
+
+    center: np.ndarray  # (K, 2)
+    radius: np.ndarray  # (K,)
+    fitted: np.ndarray  # (K,) bool: the cluster looks like a round object, use this circle
+
+
+def fit_circles(
+    clusters: ScanClusters,
+    max_fit_radius: float = np.inf,
+    fit_tol: float = 0.02,
+    min_fit_points: int = 5,
+) -> CircleFits:
+    """Stage 2: Bullock's centred Kasa circle fit of every cluster, vectorised over clusters.
+
+    A fit is kept (``fitted``) for a round object seen from outside: ``>= min_fit_points``
+    points (at least 3), rms residual ``<= fit_tol``, radius ``<= max_fit_radius`` and ``<=``
+    the distance between the cluster's end points, centre farther from the sensor than the
+    points' mean.
+    """
+    K = clusters.n_clusters
+    if K == 0:
+        return CircleFits(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool))
+    P, lab, first, counts = clusters.points, clusters.label, clusters.first, clusters.counts
+    position = clusters.origin
+    N = P.shape[0]
+    mean = np.add.reduceat(P, first, axis=0) / counts[:, None]
+    U = P - mean[lab]
+    u, v = U[:, 0], U[:, 1]
+    uu, vv, uv = u * u, v * v, u * v
+    terms = np.empty((N, 5))
+    terms[:, 0], terms[:, 1], terms[:, 2] = uu, vv, uv
+    np.multiply(uu + vv, u, out=terms[:, 3])
+    np.multiply(uu + vv, v, out=terms[:, 4])
+    sums = np.add.reduceat(terms, first)
+    Suu, Svv, Suv, Ru, Rv = sums.T
+    det = Suu * Svv - Suv * Suv
+    scale = (Suu + Svv) ** 2
+    ok_det = det > 1e-9 * scale  # collinear points: no circle
+    safe_det = np.where(ok_det, det, 1.0)
+    uc = 0.5 * (Ru * Svv - Rv * Suv) / safe_det
+    vc = 0.5 * (Rv * Suu - Ru * Suv) / safe_det
+    fit_r = np.sqrt(uc * uc + vc * vc + (Suu + Svv) / counts)
+    fit_c = mean.copy()
+    fit_c[:, 0] += uc
+    fit_c[:, 1] += vc
+    dist_fit = np.hypot(*(P - fit_c[lab]).T)
+    rms = np.sqrt(np.add.reduceat((dist_fit - fit_r[lab]) ** 2, first) / counts)
+    behind = np.hypot(*(fit_c - position).T) > np.hypot(*(mean - position).T)
+    span = np.hypot(*(P[clusters.stop - 1] - P[first]).T)
+    fitted = (
+        ok_det
+        & (counts >= max(int(min_fit_points), 3))
+        & (fit_r <= max_fit_radius)
+        & (fit_r <= span)
+        & (rms <= fit_tol)
+        & behind
+    )
+    return CircleFits(center=fit_c, radius=fit_r, fitted=fitted)
+
+
+@dataclass(frozen=True)
+class Circles:
+    """Obstacle circles ``(M,)`` and the points each was made from: points
+    ``start[i]:stop[i]`` of the `ScanClusters` they came from, which lie in cluster
+    ``cluster[i]``."""
+
+    center: np.ndarray  # (M, 2)
+    radius: np.ndarray  # (M,)
+    start: np.ndarray  # (M,) int
+    stop: np.ndarray  # (M,) int
+    cluster: np.ndarray  # (M,) int
+
+    def __len__(self) -> int:
+        return int(self.radius.shape[0])
+
+    def take(self, index: np.ndarray) -> Circles:
+        """The circles selected by ``index`` (a boolean mask or indices, in that order)."""
+        return Circles(self.center[index], self.radius[index], self.start[index],
+                       self.stop[index], self.cluster[index])
+
+
+def cover_clusters(
+    clusters: ScanClusters, fits: CircleFits, max_cluster_length: float = 1.0
+) -> Circles:
+    """Stage 3: circles covering every cluster, in cluster order.
+
+    A fitted cluster is its fitted circle (grown to cover its points). Any other cluster is cut
+    into pieces of equal arc length no longer than ``max_cluster_length`` (0: one piece per
+    cluster), each covered by one circle: centre at the midpoint of the piece's end points
+    pushed behind it by half its chord, radius to its farthest point plus half the ray spacing
+    at that point's range.
+    """
+    N = clusters.points.shape[0]
+    if N == 0:
+        z = np.zeros(0, dtype=np.int64)
+        return Circles(np.zeros((0, 2)), np.zeros(0), z, z, z)
+    P, lab, first, cont = clusters.points, clusters.label, clusters.first, clusters.cont
+    position = clusters.origin
+    fitted = fits.fitted
+    # Half the spacing between neighbouring ray end points, per point (pads the cover circles).
+    pad_pt = (0.5 * clusters.ray_step) * clusters.ranges
+
+    seg = np.hypot(*(P[1:] - P[:-1]).T) * cont  # 0 across cluster boundaries
+    arc = np.concatenate(([0.0], np.cumsum(seg)))
+    arc -= arc[first][lab]  # arc length from the cluster's first point
+    if max_cluster_length > 0:
+        total = np.maximum.reduceat(arc, first)
+        n_pieces = np.maximum(np.ceil(total / max_cluster_length - 1e-9), 1.0)
+        n_pieces = np.where(fitted, 1.0, n_pieces)
+        piece_len = np.where(total > 0, total / n_pieces, 1.0)
+        piece = np.minimum(np.floor(arc / piece_len[lab]), n_pieces[lab] - 1).astype(np.int64)
+    else:
+        piece = np.zeros(N, dtype=np.int64)
+    new = clusters.starts.copy()
+    new[1:] |= piece[1:] != piece[:-1]
+    sub = np.cumsum(new) - 1  # circle index of each point
+    sfirst = np.flatnonzero(new)
+    slast = np.empty_like(sfirst)
+    slast[:-1] = sfirst[1:] - 1
+    slast[-1] = N - 1
+    s_cluster = lab[sfirst]
+    s_fitted = fitted[s_cluster]
+
+    center = 0.5 * (P[sfirst] + P[slast])
+    # The sensor sees only the front of an object: move a piece's centre behind it by half its
+    # chord. For a straight wall piece of chord L the cover circle then protrudes
+    # ~0.21 L in front of the wall instead of L / 2 (so waypoints 0.5 m off a wall stay
+    # reachable when obstacles also bound the safe region).
+    # The push is along the chord's normal on the far side (a wall seen at a grazing angle is
+    # pushed into the wall, not along the ray).
+    ch = P[slast] - P[sfirst]
+    chord = np.hypot(ch[:, 0], ch[:, 1])
+    normal = np.column_stack((-ch[:, 1], ch[:, 0])) / np.maximum(chord, 1e-9)[:, None]
+    side = np.sign(np.einsum("ka,ka->k", normal, center - position))
+    center = center + (0.5 * chord * np.where(side == 0, 1.0, side))[:, None] * normal
+    center[s_fitted] = fits.center[s_cluster[s_fitted]]
+    cover = np.maximum.reduceat(np.hypot(*(P - center[sub]).T), sfirst)
+    pad = np.maximum.reduceat(pad_pt, sfirst)
+    radius = np.where(s_fitted, np.maximum(fits.radius[s_cluster], cover), cover + pad)
+    return Circles(center=center, radius=radius, start=sfirst, stop=slast + 1,
+                   cluster=s_cluster)
+
+
+def drop_peers(
+    circles: Circles,
+    clusters: ScanClusters,
+    peer_positions: np.ndarray | None,
+    peer_radii: np.ndarray | None = None,
+    peer_margin: float = 0.15,
+) -> Circles:
+    """Stage 4: the circles without those all of whose points lie within ``peer_margin`` of a
+    known peer's disc (``peer_positions`` (P, 2), ``peer_radii`` (P,), default 0)."""
+    if peer_positions is None or not len(peer_positions):
+        return circles
+    pc = np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2)
+    pr = np.zeros(pc.shape[0])
+    if peer_radii is not None:
+        pr[:] = np.asarray(peer_radii, dtype=np.float64).reshape(-1)
+    P = clusters.points
+    d = np.hypot(P[:, None, 0] - pc[None, :, 0], P[:, None, 1] - pc[None, :, 1])
+    near = (d <= pr[None, :] + peer_margin).any(axis=1)
+    # points off every peer before each index: a circle is on a peer when it has none of them
+    off = np.concatenate(([0], np.cumsum(~near)))
+    return circles.take(off[circles.stop] != off[circles.start])
+
+
+def keep_nearest(circles: Circles, position: np.ndarray, max_circles: int) -> Circles:
+    """Stage 5: the ``max_circles`` circles with the smallest gap between ``position`` and
+    their boundary, nearest first (ties keep their order)."""
+    position = np.asarray(position, dtype=np.float64)[:2]
+    gap = np.hypot(*(circles.center - position).T) - circles.radius
+    return circles.take(np.argsort(gap, kind="stable")[: max(int(max_circles), 0)])
+
+
 def scan_to_circles(
     ranges: np.ndarray,
     angles: np.ndarray,
@@ -141,126 +401,14 @@ def scan_to_circles(
     ``wrap``: whether the first and last rays are neighbours; None detects a 360 degree scan.
     ``peer_positions`` (K, 2) / ``peer_radii`` (K,): known peers whose returns are dropped.
     """
-    empty = (np.zeros((0, 2)), np.zeros(0))
-    ranges = np.asarray(ranges, dtype=np.float64).reshape(-1)
-    angles = np.asarray(angles, dtype=np.float64).reshape(-1)
-    if ranges.shape != angles.shape:
-        raise ValueError(f"ranges {ranges.shape} and angles {angles.shape} differ")
-    if max_circles <= 0 or ranges.size == 0:
-        return empty
-    if ranges.size > 1 and not (angles[1:] > angles[:-1]).all():
-        order = np.argsort(angles, kind="stable")
-        ranges, angles = ranges[order], angles[order]
-    with np.errstate(invalid="ignore"):
-        hit = np.isfinite(ranges) & (ranges >= 0.0) & (ranges < 0.999 * float(max_range))
-    if not hit.any():
-        return empty
-    position = np.asarray(position, dtype=np.float64)[:2]
-    points = scan_points(ranges, angles, position, heading)
-    full = _is_full_circle(angles) if wrap is None else bool(wrap)
-    idx, cont, _ = _runs(hit, points, full, float(split_jump))
-    P = points[idx]
-    N = idx.size
-    starts = np.concatenate(([True], ~cont))
-    lab = np.cumsum(starts) - 1
-    first = np.flatnonzero(starts)
-    ends = np.empty_like(first)
-    ends[:-1] = first[1:]
-    ends[-1] = N
-    counts = ends - first
-
-    # Half the spacing between neighbouring ray end points, per point (pads the cover circles).
-    pad_pt = (0.5 * _mean_step(angles)) * ranges[idx]
-
-    # --- 3a. circle fit per cluster (Bullock's centred Kasa fit) -----------------------------
-    mean = np.add.reduceat(P, first, axis=0) / counts[:, None]
-    U = P - mean[lab]
-    u, v = U[:, 0], U[:, 1]
-    uu, vv, uv = u * u, v * v, u * v
-    terms = np.empty((N, 5))
-    terms[:, 0], terms[:, 1], terms[:, 2] = uu, vv, uv
-    np.multiply(uu + vv, u, out=terms[:, 3])
-    np.multiply(uu + vv, v, out=terms[:, 4])
-    sums = np.add.reduceat(terms, first)
-    Suu, Svv, Suv, Ru, Rv = sums.T
-    det = Suu * Svv - Suv * Suv
-    scale = (Suu + Svv) ** 2
-    ok_det = det > 1e-9 * scale
-    safe_det = np.where(ok_det, det, 1.0)
-    uc = 0.5 * (Ru * Svv - Rv * Suv) / safe_det
-    vc = 0.5 * (Rv * Suu - Ru * Suv) / safe_det
-    fit_r = np.sqrt(uc * uc + vc * vc + (Suu + Svv) / counts)
-    fit_c = mean.copy()
-    fit_c[:, 0] += uc
-    fit_c[:, 1] += vc
-    dist_fit = np.hypot(*(P - fit_c[lab]).T)
-    rms = np.sqrt(np.add.reduceat((dist_fit - fit_r[lab]) ** 2, first) / counts)
+    ranges, angles = _scan_arrays(ranges, angles)
+    if max_circles <= 0:
+        return np.zeros((0, 2)), np.zeros(0)
     if max_fit_radius is None:
         max_fit_radius = 0.5 * max_cluster_length if max_cluster_length > 0 else np.inf
-    behind = np.hypot(*(fit_c - position).T) > np.hypot(*(mean - position).T)
-    last = ends - 1
-    span = np.hypot(*(P[last] - P[first]).T)
-    fitted = (
-        ok_det
-        & (counts >= max(int(min_fit_points), 3))
-        & (fit_r <= max_fit_radius)
-        & (fit_r <= span)
-        & (rms <= fit_tol)
-        & behind
-    )
-
-    # --- 3b. pieces of equal arc length for the clusters that are not round ------------------
-    seg = np.hypot(*(P[1:] - P[:-1]).T) * cont  # 0 across cluster boundaries
-    arc = np.concatenate(([0.0], np.cumsum(seg)))
-    arc -= arc[first][lab]  # arc length from the cluster's first point
-    if max_cluster_length > 0:
-        total = np.maximum.reduceat(arc, first)
-        n_pieces = np.maximum(np.ceil(total / max_cluster_length - 1e-9), 1.0)
-        n_pieces = np.where(fitted, 1.0, n_pieces)
-        piece_len = np.where(total > 0, total / n_pieces, 1.0)
-        piece = np.minimum(np.floor(arc / piece_len[lab]), n_pieces[lab] - 1).astype(np.int64)
-    else:
-        piece = np.zeros(N, dtype=np.int64)
-    new = starts.copy()
-    new[1:] |= piece[1:] != piece[:-1]
-    sub = np.cumsum(new) - 1  # circle index of each point
-    sfirst = np.flatnonzero(new)
-    slast = np.empty_like(sfirst)
-    slast[:-1] = sfirst[1:] - 1
-    slast[-1] = N - 1
-    s_cluster = lab[sfirst]
-    s_fitted = fitted[s_cluster]
-
-    center = 0.5 * (P[sfirst] + P[slast])
-    # The sensor sees only the front of an object: move a piece's centre behind it by half its
-    # chord. For a straight wall piece of chord L the cover circle then protrudes
-    # ~0.21 L in front of the wall instead of L / 2 (so waypoints 0.5 m off a wall stay
-    # reachable when obstacles also bound the safe region).
-    # The push is along the chord's normal on the far side (a wall seen at a grazing angle is
-    # pushed into the wall, not along the ray).
-    ch = P[slast] - P[sfirst]
-    chord = np.hypot(ch[:, 0], ch[:, 1])
-    normal = np.column_stack((-ch[:, 1], ch[:, 0])) / np.maximum(chord, 1e-9)[:, None]
-    side = np.sign(np.einsum("ka,ka->k", normal, center - position))
-    center = center + (0.5 * chord * np.where(side == 0, 1.0, side))[:, None] * normal
-    center[s_fitted] = fit_c[s_cluster[s_fitted]]
-    cover = np.maximum.reduceat(np.hypot(*(P - center[sub]).T), sfirst)
-    pad = np.maximum.reduceat(pad_pt, sfirst)
-    radius = np.where(s_fitted, np.maximum(fit_r[s_cluster], cover), cover + pad)
-
-    # --- 4. drop circles lying on a known peer -----------------------------------------------
-    if peer_positions is not None and len(peer_positions):
-        pc = np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2)
-        pr = np.zeros(pc.shape[0])
-        if peer_radii is not None:
-            pr[:] = np.asarray(peer_radii, dtype=np.float64).reshape(-1)
-        d = np.hypot(P[:, None, 0] - pc[None, :, 0], P[:, None, 1] - pc[None, :, 1])
-        near = (d <= pr[None, :] + peer_margin).any(axis=1)
-        on_peer = np.minimum.reduceat(near.astype(np.int8), sfirst).astype(bool)
-        keep = ~on_peer
-        center, radius = center[keep], radius[keep]
-
-    # --- 5. nearest first --------------------------------------------------------------------
-    gap = np.hypot(*(center - position).T) - radius
-    order = np.argsort(gap, kind="stable")[: int(max_circles)]
-    return center[order], radius[order]
+    clusters = cluster_scan(ranges, angles, max_range, position, heading, split_jump, wrap)
+    fits = fit_circles(clusters, max_fit_radius, fit_tol, min_fit_points)
+    circles = cover_clusters(clusters, fits, max_cluster_length)
+    circles = drop_peers(circles, clusters, peer_positions, peer_radii, peer_margin)
+    circles = keep_nearest(circles, clusters.origin, max_circles)
+    return circles.center, circles.radius

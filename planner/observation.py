@@ -1,0 +1,98 @@
+"""Stage 1 of a planning cycle: decode one robot's flat observation by field names.
+
+The planner sees nothing but this observation (that is what makes it decentralized). `decode`
+turns it into an `EgoObservation` (float64, world frame, SI units) with the peers' messages as
+`PeerStates`; every later stage reads these names, never observation columns by index.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mrenv.observation import BODY_FIELDS, LIMIT_FIELDS, ObservationLayout
+from mrenv.sensors import PEER_COLS, footprint_radius
+
+_LIMIT = {name: i for i, name in enumerate(LIMIT_FIELDS)}
+
+
+def _pair(first: str) -> slice:
+    """Peer columns `first` and the one after it (x, y of a vector)."""
+    return slice(PEER_COLS[first], PEER_COLS[first] + 2)
+
+
+@dataclass(frozen=True)
+class PeerStates:
+    """The received messages, one row per peer slot (K = the layout's `max_peers`).
+
+    `present` (K,) marks filled slots; `positions`, `velocities`, `accelerations` (K, 2) are the
+    states as sent, `ages` (K,) how old they are (s), `radii` (K,) the footprints' bounding
+    radii (the env sends a circle's diameter as length and width, a box's two sides).
+    """
+
+    present: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    ages: np.ndarray
+    radii: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return int(self.present.sum())
+
+
+@dataclass(frozen=True)
+class EgoObservation:
+    """One robot's observation, decoded. Limits come from the robot's own spec."""
+
+    time: float
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    heading: float
+    omega: float
+    radius: float  # bounding radius of the own footprint
+    is_diff_drive: bool
+    max_speed: float
+    max_accel: float
+    max_omega: float
+    waypoints: np.ndarray  # (K_w, 4): x, y, time left, valid
+    lidar: np.ndarray  # (R,) ranges
+    lidar_age: float
+    peers: PeerStates
+
+
+def decode(observation: np.ndarray, layout: ObservationLayout) -> EgoObservation:
+    """Decode a flat observation of `layout` (any float dtype) into an `EgoObservation`."""
+    o = layout.unpack(np.asarray(observation, dtype=np.float64))
+    rows = o["peers"]
+    limits = o["limits"]
+    peers = PeerStates(
+        present=rows[:, PEER_COLS["present"]] > 0.5,
+        positions=rows[:, _pair("px")],
+        velocities=rows[:, _pair("vx")],
+        accelerations=rows[:, _pair("ax")],
+        ages=rows[:, PEER_COLS["age"]],
+        radii=footprint_radius(rows[:, PEER_COLS["length"]], rows[:, PEER_COLS["width"]],
+                               rows[:, PEER_COLS["is_box"]] > 0.5),
+    )
+    return EgoObservation(
+        time=float(o["time"][0]),
+        position=o["position"],
+        velocity=o["velocity"],
+        acceleration=o["acceleration"],
+        heading=math.atan2(o["heading"][1], o["heading"][0]),
+        omega=float(o["omega"][0]),
+        radius=float(o["body"][BODY_FIELDS.index("radius")]),
+        is_diff_drive=bool(limits[_LIMIT["is_diff_drive"]] > 0.5),
+        max_speed=float(limits[_LIMIT["max_speed"]]),
+        max_accel=float(limits[_LIMIT["max_accel"]]),
+        max_omega=float(limits[_LIMIT["max_omega"]]),
+        waypoints=o["waypoints"],
+        lidar=o["lidar"],
+        lidar_age=float(o["lidar_age"][0]),
+        peers=peers,
+    )

@@ -1,0 +1,183 @@
+"""Stage 4: the safe regions (section V) — one convex polytope per sample time — and their rows.
+
+A region builder predicts the peers (eq. 2), grows their sizes (section V-B) and builds the
+separating hyperplanes (section V-C, Algorithm 1) into `Regions`; a row maker turns them into the
+QP's inequality rows (eq. 20) on the samples or, for Bezier curves, on the control points. Both
+are chosen once from the config (`make_regions`); each knows its own face and row counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from planner import constraints as K
+from planner.bezier import PiecewiseBezier
+from planner.config import RegionConfig
+from planner.observation import EgoObservation
+from planner.polynomial import TrajectoryBasis
+from planner.prediction import predict_peers
+from planner.safe_region import safe_polytopes, segment_polytopes
+
+BOX_FACES = 4  # the `reach` box around the current position
+
+
+@dataclass(frozen=True)
+class Regions:
+    """`A` (S, F, 2), `b` (S, F): sample k's polytope is {x : A[k] x <= b[k]} (padding faces
+    have A = 0, b = inf)."""
+
+    A: np.ndarray
+    b: np.ndarray
+
+
+class RegionBuilder(Protocol):
+    faces: int
+
+    def build(self, ego: EgoObservation, circles: np.ndarray,
+              prev: np.ndarray | None) -> Regions: ...
+
+
+def segment_samples(basis: PiecewiseBezier, ts: np.ndarray) -> np.ndarray:
+    """Index of the sample time nearest the middle of each Bezier segment."""
+    h = basis.segment_duration
+    mids = h * (np.arange(basis.num_segments) + 0.5)
+    return np.abs(ts[None, :] - mids[:, None]).argmin(axis=1)
+
+
+class _Hyperplanes:
+    """What every builder shares: sizes, obstacle faces and the call to `safe_polytopes`."""
+
+    mode = "supporting"
+
+    def __init__(self, config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray,
+                 max_peers: int, max_circles: int) -> None:
+        self.cfg = config
+        self.basis, self.ts = basis, ts
+        self.max_obstacles = max_circles if config.obstacle_hyperplanes else 0
+        self.faces = max_peers + self.max_obstacles + BOX_FACES
+        self._no_circles = np.zeros((0, 3))
+
+    def _predict(self, ego: EgoObservation, times: np.ndarray) -> np.ndarray:
+        peers = ego.peers
+        return predict_peers(peers.positions, peers.velocities, peers.accelerations, peers.ages,
+                             times, model=self.cfg.prediction)
+
+    def _polytopes(self, ego: EgoObservation, ref: np.ndarray, pred: np.ndarray,
+                   circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        peers = ego.peers
+        return safe_polytopes(
+            ego_ref=ref, ego_radius=ego.radius + self.cfg.safety_margin, peer_centers=pred,
+            peer_radii=peers.radii, peer_mask=peers.present, mode=self.mode,
+            obstacle_circles=circles if self.max_obstacles else self._no_circles,
+            max_obstacles=self.max_obstacles, reach=self.cfg.reach, current=ego.position,
+        )
+
+
+class SupportingRegions(_Hyperplanes):
+    """The paper's: per sample time, the ego's reference (its previous plan, else its position)
+    against each peer predicted to that time."""
+
+    def _reference(self, ego: EgoObservation, prev: np.ndarray | None) -> np.ndarray:
+        if prev is None:
+            return np.tile(ego.position, (len(self.ts), 1))
+        return self.basis.evaluate(prev, self.ts)
+
+    def build(self, ego: EgoObservation, circles: np.ndarray,
+              prev: np.ndarray | None) -> Regions:
+        pred = self._predict(ego, self.ts)
+        A, b = self._polytopes(ego, self._reference(ego, prev), pred, circles)
+        return Regions(A, b)
+
+
+class SweptSegmentRegions(SupportingRegions):
+    """Supporting regions for Bezier control points: one polytope per segment, swept over the
+    segment's samples (`segment_polytopes`), used at every sample of that segment."""
+
+    def __init__(self, config: RegionConfig, basis: PiecewiseBezier, ts: np.ndarray,
+                 max_peers: int, max_circles: int) -> None:
+        super().__init__(config, basis, ts, max_peers, max_circles)
+        h = basis.segment_duration
+        eps = 1e-9 * basis.horizon
+        self.segments = [(int(k), np.flatnonzero((ts >= j * h - eps) & (ts <= (j + 1) * h + eps)))
+                         for j, k in enumerate(segment_samples(basis, ts))]
+        self.sample_segment = np.minimum((ts - eps) // h, basis.num_segments - 1).astype(int)
+
+    def build(self, ego: EgoObservation, circles: np.ndarray,
+              prev: np.ndarray | None) -> Regions:
+        pred = self._predict(ego, self.ts)
+        A, b = self._polytopes(ego, self._reference(ego, prev), pred, circles)
+        peers = ego.peers
+        A, b = segment_polytopes(A, b, pred, peers.radii, peers.present,
+                                 ego.radius + self.cfg.safety_margin, self.segments,
+                                 ego.position)
+        return Regions(A[self.sample_segment], b[self.sample_segment])
+
+
+class BufferedRegions(_Hyperplanes):
+    """Reciprocal buffered Voronoi cells: both robots' positions now (the peer's extrapolated by
+    its message age), one polytope for every sample. Two robots build the same plane with
+    opposite normals, so their regions are disjoint although each predicts the other
+    differently."""
+
+    mode = "buffered"
+    _now = np.zeros(1)
+
+    def build(self, ego: EgoObservation, circles: np.ndarray,
+              prev: np.ndarray | None) -> Regions:
+        pred = self._predict(ego, self._now)
+        A, b = self._polytopes(ego, ego.position[None, :], pred, circles)
+        S = len(self.ts)
+        return Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
+
+
+class RegionRows(Protocol):
+    """Regions -> inequality rows (C, l, u) of eq. 20; `num_rows` is fixed."""
+
+    num_rows: int
+
+    def __call__(self, regions: Regions) -> K.ConstraintBlock: ...
+
+
+class SampleRegionRows:
+    """`A_k p(t_k) <= b_k` at every sample time (the paper)."""
+
+    def __init__(self, basis: TrajectoryBasis, ts: np.ndarray, faces: int) -> None:
+        self.basis, self.ts = basis, ts
+        self.num_rows = len(ts) * faces
+
+    def __call__(self, regions: Regions) -> K.ConstraintBlock:
+        return K.safe_regions(self.basis, self.ts, regions.A, regions.b)
+
+
+class ControlPointRegionRows:
+    """Every control point of segment j inside the polytope of the sample nearest the segment's
+    middle: by the convex hull property the whole segment then lies in it, between samples
+    too (the paper's future work)."""
+
+    def __init__(self, basis: PiecewiseBezier, ts: np.ndarray, faces: int) -> None:
+        self.basis = basis
+        self.segment_sample = segment_samples(basis, ts)
+        self.num_rows = basis.num_segments * (basis.degree + 1) * faces
+
+    def __call__(self, regions: Regions) -> K.ConstraintBlock:
+        k = self.segment_sample
+        return K.control_point_regions(self.basis, regions.A[k], regions.b[k])
+
+
+def make_regions(config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray, max_peers: int,
+                 max_circles: int) -> tuple[RegionBuilder, RegionRows]:
+    """The region builder and row maker for `config` and the basis (Bezier: control points)."""
+    on_control_points = isinstance(basis, PiecewiseBezier)
+    builder: RegionBuilder
+    if config.mode == "buffered":
+        builder = BufferedRegions(config, basis, ts, max_peers, max_circles)
+    elif on_control_points:
+        builder = SweptSegmentRegions(config, basis, ts, max_peers, max_circles)
+    else:
+        builder = SupportingRegions(config, basis, ts, max_peers, max_circles)
+    rows: RegionRows = (ControlPointRegionRows(basis, ts, builder.faces) if on_control_points
+                        else SampleRegionRows(basis, ts, builder.faces))
+    return builder, rows

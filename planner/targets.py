@@ -1,0 +1,126 @@
+"""Stage 3: what the plan aims at — the target waypoint, then the deadlock rule.
+
+`select_target` reads the time-stamped waypoints; a `DeadlockRule` may then move the aim (and
+keeps its own state across cycles, advanced exactly once per cycle by `QPPlanner.act`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from planner.config import DeadlockConfig
+from planner.observation import EgoObservation
+
+
+@dataclass(frozen=True)
+class Target:
+    """The terminal target (eq. 14), whether it is the goal (then its velocity is weighed too),
+    and the waypoints stamped inside the horizon as (xy, time) pairs."""
+
+    point: np.ndarray
+    is_goal: bool
+    inside: tuple[tuple[np.ndarray, float], ...]
+
+
+def select_target(waypoints: np.ndarray, position: np.ndarray, horizon: float) -> Target:
+    """The first waypoint stamped beyond the horizon (the goal once all are inside).
+
+    An overdue waypoint has not been reached yet (the env counts them in order): it becomes the
+    target itself and nothing later is pinned until it is reached.
+    """
+    valid = np.flatnonzero(waypoints[:, 3] > 0.5)
+    if len(valid) == 0:
+        return Target(np.asarray(position, dtype=np.float64), True, ())
+    rows = waypoints[valid]
+    # the observation shows K_w rows; the goal is surely among them when some are invalid
+    goal_visible = len(valid) < len(waypoints)
+    if rows[0, 2] <= 0.0:
+        return Target(rows[0, 0:2].astype(np.float64), goal_visible and len(rows) == 1, ())
+    inside = tuple((w[0:2], float(w[2])) for w in rows if w[2] <= horizon)
+    beyond = rows[rows[:, 2] > horizon]
+    if len(beyond):
+        return Target(beyond[0, 0:2].astype(np.float64), False, inside)
+    return Target(rows[-1, 0:2].astype(np.float64), goal_visible, inside)
+
+
+class DeadlockRule(Protocol):
+    """Moves the aim when the robot is stuck; `aim` is called once per cycle."""
+
+    def aim(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target: ...
+
+    def reset(self) -> None: ...
+
+
+class NoDeadlockRule:
+    """The paper: aim at the target."""
+
+    def aim(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
+        return target
+
+    def reset(self) -> None:
+        pass
+
+
+def rotate(d: np.ndarray, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+
+def clearance(p: np.ndarray, d: np.ndarray, circles: np.ndarray) -> float:
+    """Free distance to the obstacle circles (x, y, r) around the point 1 m from p along d."""
+    q = p + d / max(math.hypot(d[0], d[1]), 1e-9)
+    return float((np.hypot(circles[:, 0] - q[0], circles[:, 1] - q[1]) - circles[:, 2]).min())
+
+
+class RightHandRule:
+    """Right-hand rule (ours): a robot nearly still (< 10 % of its top speed) for `time` while
+    its target is over a metre away aims `angle` to the side of its target for `time`.
+
+    The side is the right, so robots that all turn right circulate instead of pushing against
+    each other's regions; with `wall_aware` it is the left when an obstacle circle comes within
+    `wall_clearance` of the point 1 m along the right-turned aim and the left-turned one is
+    clearer: turning into a wall frees nothing.
+    """
+
+    def __init__(self, config: DeadlockConfig) -> None:
+        self.cfg = config
+        self.reset()
+
+    def reset(self) -> None:
+        self.moving_since = 0.0
+        self.escape_until = -math.inf
+        self.side = -1.0
+
+    @property
+    def escaping(self) -> bool:
+        return math.isfinite(self.escape_until)
+
+    def aim(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
+        cfg = self.cfg
+        p, v, tgt, now = ego.position, ego.velocity, target.point, ego.time
+        far = math.hypot(tgt[0] - p[0], tgt[1] - p[1]) > 1.0
+        slow = math.hypot(v[0], v[1]) < 0.1 * ego.max_speed
+        if not (far and slow):
+            self.moving_since = now
+        if now < self.escape_until:
+            pass
+        elif now - self.moving_since >= cfg.time:
+            self.escape_until = now + cfg.time
+            self.moving_since = now
+            self.side = -1.0
+            if cfg.wall_aware and len(circles):
+                clear = [clearance(p, rotate(tgt - p, side * cfg.angle), circles)
+                         for side in (-1.0, 1.0)]
+                if clear[0] < cfg.wall_clearance and clear[1] > clear[0]:
+                    self.side = 1.0
+        else:
+            return target
+        return Target(p + rotate(tgt - p, self.side * cfg.angle), target.is_goal, target.inside)
+
+
+def make_deadlock_rule(config: DeadlockConfig) -> DeadlockRule:
+    return RightHandRule(config) if config.rule == "right_hand" else NoDeadlockRule()

@@ -1,0 +1,116 @@
+"""Record planner runs for the pipeline's regression test (`test_recorded_plans.py`).
+
+`python tests/planner/data/record_plans.py` runs each case closed loop and stores, per step and
+robot, the observation the planner saw and what it returned (plan coefficients, action, status).
+The test replays the observations into fresh planners and asserts the same plans. Re-record only
+when a change is meant to alter the plans, and say so in the commit.
+
+Runs on daqp are bitwise reproducible. proxsuite's are not, to ~1e-13 per solve: the same QP
+solved by two solver objects can differ in the last bits (its vectorised sums depend on where its
+buffers lie in memory), and warm starts carry that on; the test allows for it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+import mrenv
+from planner import PlannerConfig, make_policies
+
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "recorded_plans.npz"
+STEPS = 80
+
+# name -> (planner config, env kwargs, seed); each one exercises a different set of components
+CASES = {
+    "paper_holonomic": (lambda: PlannerConfig.paper(), {"num_robots": 4}, 3),
+    "best_holonomic": (lambda: PlannerConfig.best(), {"num_robots": 6}, 1),
+    "best_bezier_supporting": (
+        lambda: PlannerConfig.best().replace(trajectory={"basis": "bezier"},
+                                             regions={"mode": "supporting"}),
+        {"num_robots": 4}, 2),
+    "best_bezier_buffered_proxsuite": (
+        lambda: PlannerConfig.best().replace(
+            trajectory={"basis": "bezier"},
+            solver={"backend": "proxsuite", "row_selection": False}),
+        {"num_robots": 4}, 4),
+    "best_turtlebot_mpc": (
+        lambda: PlannerConfig.best(),
+        {"num_robots": 4, "robot": "turtlebot3_burger", "arm_width": 2.0, "arm_length": 2.5}, 8),
+    "paper_turtlebot_offset_free": (
+        lambda: PlannerConfig.paper().replace(tracking={"diff_drive": "offset"},
+                                              trajectory={"initial_acceleration": "free"}),
+        {"num_robots": 4, "robot": "turtlebot3_burger", "arm_width": 2.0, "arm_length": 2.5}, 5),
+    "best_deadlock_swap": (
+        lambda: PlannerConfig.best().replace(deadlock={"time": 0.4}), {"num_robots": 6}, 0),
+}
+SCENARIO = {"best_deadlock_swap": "circle_swap"}
+LONGER = {"best_deadlock_swap": 150}  # the right-hand rule triggers after ~2 s
+
+
+def record(name: str) -> dict[str, np.ndarray]:
+    make_cfg, env_kwargs, seed = CASES[name]
+    env = mrenv.parallel_env(SCENARIO.get(name, "intersection"), **env_kwargs)
+    pols = make_policies(env, make_cfg())
+    obs, _ = env.reset(seed=seed)
+    for p in pols.values():
+        p.reset(seed)
+    agents = env.possible_agents
+    n, D = len(agents), env.layout.size
+    steps = LONGER.get(name, STEPS)
+    O = np.full((steps, n, D), np.nan, np.float32)
+    C = np.full((steps, n, pols[agents[0]].nv), np.nan)
+    A = np.full((steps, n, 2), np.nan, np.float32)
+    S = np.zeros((steps, n), dtype="U40")
+    for t in range(steps):
+        actions = {}
+        for i, a in enumerate(agents):
+            if a not in obs:
+                continue
+            O[t, i] = obs[a]
+            actions[a] = pols[a].act(obs[a])
+            plan = pols[a].last_plan
+            C[t, i], A[t, i] = plan.coeffs, actions[a]
+            st = plan.stats
+            S[t, i] = f"{st.status}|{st.fallback}|{st.tracker}"
+        obs, *_ = env.step(actions)
+        if not obs:
+            break
+    return {f"{name}/obs": O, f"{name}/coeffs": C, f"{name}/actions": A, f"{name}/stats": S}
+
+
+def replay(name: str, data: np.lib.npyio.NpzFile) -> dict[str, np.ndarray]:
+    """Feed the recorded observations of case `name` to fresh planners (open loop)."""
+    make_cfg, env_kwargs, seed = CASES[name]
+    env = mrenv.parallel_env(SCENARIO.get(name, "intersection"), **env_kwargs)
+    pols = make_policies(env, make_cfg())
+    for p in pols.values():
+        p.reset(seed)
+    O = data[f"{name}/obs"]
+    C, A = np.full(data[f"{name}/coeffs"].shape, np.nan), np.full(O.shape[:2] + (2,), np.nan,
+                                                                    np.float32)
+    S = np.zeros(O.shape[:2], dtype="U40")
+    for t in range(O.shape[0]):
+        for i, a in enumerate(env.possible_agents):
+            if np.isnan(O[t, i, 0]):
+                continue
+            A[t, i] = pols[a].act(O[t, i])
+            plan = pols[a].last_plan
+            C[t, i] = plan.coeffs
+            st = plan.stats
+            S[t, i] = f"{st.status}|{st.fallback}|{st.tracker}"
+    return {f"{name}/coeffs": C, f"{name}/actions": A, f"{name}/stats": S}
+
+
+if __name__ == "__main__":
+    names = sys.argv[1:] or list(CASES)
+    data: dict[str, np.ndarray] = {}
+    for name in names:
+        data.update(record(name))
+        st = data[f"{name}/stats"]
+        print(name, {s: int((st == s).sum()) for s in np.unique(st) if s})
+    np.savez_compressed(OUT, **data)
+    print("wrote", OUT, OUT.stat().st_size // 1024, "KiB")

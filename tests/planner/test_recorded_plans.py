@@ -1,0 +1,58 @@
+"""The planner's plans equal recorded runs (`data/record_plans.py`, recorded before the planner
+became a pipeline of stages).
+
+Each case drives a different set of components (bases, region builders, waypoint terms, solvers,
+fallbacks, trackers, the deadlock rule). Cases on daqp must match bit for bit. proxsuite is
+reproducible only to ~1e-13 per solve (see the recorder), so its cases must match to 1e-7 in the
+plans and exactly in actions, fallbacks and trackers; a failed QP may be reported as infeasible
+in one run and as hitting the iteration limit in the other.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "data"))
+from record_plans import CASES, OUT, replay  # noqa: E402
+
+pytestmark = pytest.mark.slow
+
+FAILED = {"infeasible", "max_iter"}
+
+
+def on_proxsuite(name: str) -> bool:
+    return CASES[name][0]().solver.backend == "proxsuite"
+
+
+@pytest.fixture(scope="module")
+def recording() -> dict[str, np.ndarray]:
+    with np.load(OUT) as f:
+        return {k: f[k] for k in f.files}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_plans_match_the_recording(name: str, recording: dict[str, np.ndarray]) -> None:
+    got = replay(name, recording)
+    want = {k: recording[f"{name}/{k}"] for k in ("coeffs", "actions", "stats")}
+    got = {k: got[f"{name}/{k}"] for k in want}
+    np.testing.assert_array_equal(got["actions"], want["actions"])  # NaN where a robot had left
+    if not on_proxsuite(name):
+        np.testing.assert_array_equal(got["coeffs"], want["coeffs"])
+        np.testing.assert_array_equal(got["stats"], want["stats"])
+        return
+    np.testing.assert_allclose(got["coeffs"], want["coeffs"], rtol=1e-7, atol=1e-7)
+    for g, w in zip(got["stats"].ravel(), want["stats"].ravel()):
+        (gs, *g_rest), (ws, *w_rest) = g.split("|"), w.split("|")
+        assert g_rest == w_rest and (gs == ws or {gs, ws} <= FAILED), (g, w)
+
+
+def test_recording_exercises_the_components(recording: dict[str, np.ndarray]) -> None:
+    stats = np.concatenate([recording[f"{n}/stats"].ravel() for n in CASES])
+    parts = [s.split("|") for s in stats if s]
+    assert {"none", "previous", "relaxed", "brake"} <= {p[1] for p in parts}
+    assert {"pd", "mpc", "offset", "brake"} <= {p[2] for p in parts}
+    assert {False, True} == {on_proxsuite(n) for n in CASES}
