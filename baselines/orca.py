@@ -9,10 +9,10 @@ Each `act` builds a fresh `pyrvo.RVOSimulator` from the robot's own observation 
   deadlock;
 - **peers** from the link rows: each present row becomes an agent at its position with its
   velocity as both current and preferred velocity (ORCA assumes they share the avoidance);
-- **obstacles** from the lidar: hit points that do not belong to a heard peer are grouped into
-  runs of neighbouring rays, the runs are cut into chunks no wider than half their distance, and
-  each chunk's enclosing circle becomes a circumscribed `sides`-gon (counter-clockwise, as RVO2
-  wants) - RVO2 only knows polygons.
+- **obstacles** from the lidar: the planner's obstacle circles (`planner.perception` stages:
+  clusters of neighbouring returns, a fitted circle for a round one, circles over pieces of at
+  most 0.6 m for walls, none on a heard peer), each becoming a circumscribed `sides`-gon
+  (counter-clockwise, as RVO2 wants) - RVO2 only knows polygons.
 
 One `do_step` gives agent 0's new velocity, which becomes the env's action: an acceleration
 toward it (`(v_new - v) / tau`, holonomic) or (forward speed, turn rate) toward its direction
@@ -28,63 +28,30 @@ import numpy as np
 from baselines.goal_seeking import GoalSeekingPolicy, velocity_action
 from mrenv.observation import ObservationLayout
 from mrenv.sensors import PEER_COLS, footprint_radius
+from planner.perception import cluster_scan, cover_clusters, drop_peers, fit_circles
 
 
 def lidar_circles(pos: np.ndarray, heading: float, ranges: np.ndarray, angles: np.ndarray,
                   max_range: float, exclude: np.ndarray | None = None, gap: float = 0.5,
-                  min_radius: float = 0.05) -> np.ndarray:
-    """(C, 3) circles x, y, r covering the lidar hit points (world frame).
+                  min_radius: float = 0.05, max_length: float = 0.6) -> np.ndarray:
+    """(C, 3) circles x, y, r covering the lidar returns (world frame), in cluster order.
 
-    Hits within `exclude` circles (x, y, r: heard peers) are dropped; neighbouring hits closer
-    than `gap` form a run; a run is cut into chunks whose width stays below half their distance
-    from the robot, so that no circle reaches the robot.
+    The planner's perception stages (`planner.perception`), so ORCA and the QP planner see the
+    same obstacles: returns are clustered (split at no-returns and where neighbouring points are
+    more than `gap` apart), a round cluster becomes its fitted circle, any other is covered by
+    circles over pieces no longer than `max_length`; circles all of whose points lie within an
+    `exclude` circle (x, y, r: heard peers) are dropped. Radii are at least `min_radius`.
+    A wall piece's circle sits behind the wall and protrudes ~0.21 `max_length` plus half a ray
+    gap in front of it, so with 0.6 m pieces no circle reaches a robot not already touching it.
     """
-    ranges = np.asarray(ranges, dtype=np.float64)
-    hit = ranges < max_range - 1e-6
-    theta = heading + np.asarray(angles, dtype=np.float64)
-    pts = pos[None, :] + ranges[:, None] * np.column_stack((np.cos(theta), np.sin(theta)))
+    clusters = cluster_scan(ranges, angles, max_range, pos, heading, split_jump=gap)
+    fits = fit_circles(clusters, max_fit_radius=0.5 * max_length)
+    circles = cover_clusters(clusters, fits, max_length)
     if exclude is not None and len(exclude):
-        d = np.hypot(pts[:, None, 0] - exclude[None, :, 0], pts[:, None, 1] - exclude[None, :, 1])
-        hit &= ~(d <= exclude[None, :, 2]).any(axis=1)
-    idx = np.flatnonzero(hit)
-    if not len(idx):
-        return np.zeros((0, 3))
-    n = len(ranges)
-    full = n > 1 and abs((angles[-1] - angles[0]) + (angles[1] - angles[0]) - 2 * math.pi) < 1e-6
-    # start the runs after a break so a run wrapping past ray 0 stays whole
-    if full and hit.all():
-        order = np.arange(n)
-    else:
-        start = 0
-        if full:
-            misses = np.flatnonzero(~hit)
-            start = int(misses[0]) + 1 if len(misses) else 0
-        order = np.roll(np.arange(n), -start)
-        order = order[hit[order]]
-    spacing = (angles[1] - angles[0]) if n > 1 else 0.1
-    circles = []
-    chunk: list[int] = []
-
-    def flush() -> None:
-        if not chunk:
-            return
-        p = pts[chunk]
-        centre = 0.5 * (p[0] + p[-1])
-        rad = float(np.max(np.hypot(*(p - centre).T)))
-        r_ray = 0.5 * float(ranges[chunk].min()) * abs(spacing)
-        circles.append((centre[0], centre[1], max(rad + r_ray, min_radius)))
-        chunk.clear()
-
-    for k in order:
-        if chunk:
-            prev = chunk[-1]
-            near = math.hypot(*(pts[k] - pts[prev])) <= gap
-            width = math.hypot(*(pts[k] - pts[chunk[0]]))
-            if not near or width > 0.5 * min(ranges[chunk].min(), ranges[k]):
-                flush()
-        chunk.append(int(k))
-    flush()
-    return np.array(circles, dtype=np.float64).reshape(-1, 3)
+        ex = np.asarray(exclude, dtype=np.float64).reshape(-1, 3)
+        circles = drop_peers(circles, clusters, ex[:, :2], ex[:, 2], peer_margin=0.0)
+    # RVO2 needs polygons with some extent
+    return np.column_stack((circles.center, np.maximum(circles.radius, min_radius)))
 
 
 def circumscribed_polygon(circle: np.ndarray, sides: int = 8) -> list[tuple[float, float]]:

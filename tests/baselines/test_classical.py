@@ -62,6 +62,40 @@ def test_lidar_circles_cover_a_wall_and_skip_peers():
     assert area > 0  # counter-clockwise
 
 
+def test_lidar_circles_are_the_planners_circles():
+    """ORCA's obstacles come from the planner's perception stages, not a parallel copy."""
+    from mrenv.sensors import PEER_COLS
+    from planner.perception import scan_points, scan_to_circles
+
+    env = mrenv.parallel_env("intersection", num_robots=4)
+    obs, _ = env.reset(seed=1)
+    angles = np.asarray(env.layout.ray_angles)
+    for agent in env.possible_agents:
+        f = env.layout.unpack(obs[agent])
+        heading = float(np.arctan2(f["heading"][1], f["heading"][0]))
+        rows = f["peers"][f["peers"][:, PEER_COLS["present"]] > 0.5]
+        xy = rows[:, [PEER_COLS["px"], PEER_COLS["py"]]]
+        excl = np.column_stack((xy, np.full(len(rows), 0.4)))
+        circles = lidar_circles(f["position"], heading, f["lidar"], angles,
+                                env.layout.lidar_range, exclude=excl, gap=0.5, max_length=0.6)
+        c, r = scan_to_circles(f["lidar"], angles, env.layout.lidar_range, f["position"], heading,
+                               split_jump=0.5, max_cluster_length=0.6, peer_positions=excl[:, :2],
+                               peer_radii=excl[:, 2], peer_margin=0.0, max_circles=len(angles))
+        assert len(circles) == len(r) > 0
+        ours = circles[np.lexsort(circles.T)]
+        planner = np.column_stack((c, np.maximum(r, 0.05)))
+        np.testing.assert_array_equal(ours, planner[np.lexsort(planner.T)])
+        # every return off the peers is covered
+        hit = f["lidar"] < 0.999 * env.layout.lidar_range
+        pts = scan_points(f["lidar"], angles, f["position"], heading)[hit]
+        if len(rows):
+            on_peer = (np.hypot(pts[:, None, 0] - excl[None, :, 0],
+                                pts[:, None, 1] - excl[None, :, 1]) <= 0.4).any(axis=1)
+            pts = pts[~on_peer]
+        d = np.hypot(pts[:, None, 0] - circles[None, :, 0], pts[:, None, 1] - circles[None, :, 1])
+        assert np.all((d <= circles[None, :, 2] + 1e-9).any(axis=1))
+
+
 def test_registry_names_and_errors():
     env = mrenv.parallel_env("intersection", num_robots=2)
     for name in ("goal_seeking", "orca", "random"):

@@ -5,7 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.perception import cluster_labels, scan_points, scan_to_circles
+from planner.perception import (
+    cluster_scan,
+    cover_clusters,
+    drop_peers,
+    fit_circles,
+    keep_nearest,
+    scan_points,
+    scan_to_circles,
+)
 
 R = 360
 ANGLES = -np.pi + 2 * np.pi * np.arange(R) / R  # full circle, relative to the heading
@@ -56,6 +64,10 @@ WALL = ((-4.0, -2.5), (4.0, -2.5))
 
 def circles_of(ranges, pose=POSE, **kw):
     return scan_to_circles(ranges, ANGLES, MAX_RANGE, np.array(pose[:2]), pose[2], **kw)
+
+
+def clusters_of(ranges, pose=POSE, split_jump=0.3, **kw):
+    return cluster_scan(ranges, ANGLES, MAX_RANGE, np.array(pose[:2]), pose[2], split_jump, **kw)
 
 
 def match(centers, radii, c, r, tol_c, tol_r):
@@ -144,10 +156,10 @@ def test_wrap_around_cluster_is_one_cluster():
     assert match(centers, radii, *behind, tol_c=0.03, tol_r=0.02)
     # without the wrap the run is cut in two (so the detection matters)
     assert len(circles_of(ranges, pose, wrap=False)[1]) == 2
-    pts = scan_points(ranges, ANGLES, np.zeros(2), 0.0)
-    labels = cluster_labels(hit, pts, True, 0.3)
+    labels = clusters_of(ranges, pose, wrap=True).ray_labels()
     assert labels[0] == labels[-1] == 0 and labels.max() == 0
-    assert cluster_labels(hit, pts, False, 0.3).max() == 1
+    assert np.array_equal(labels == 0, hit)
+    assert clusters_of(ranges, pose, wrap=False).n_clusters == 2
 
 
 def test_range_jump_splits_an_object_in_front_of_another():
@@ -182,3 +194,113 @@ def test_unsorted_angles_and_heading_invariance(shift):
         ranges[order], ANGLES[order] - shift, MAX_RANGE, np.array(POSE[:2]), POSE[2] + shift
     )
     np.testing.assert_allclose(np.sort(radii), np.sort(base_r), atol=1e-9)
+
+
+# --- the stages, one by one --------------------------------------------------------------
+
+
+def test_cluster_scan_splits_at_no_returns_and_range_jumps():
+    pose = (0.0, 0.0, 0.0)
+    near, far = ((2.0, 0.0), 0.3), ((5.0, 0.0), 1.2)
+    ranges = scan(pose, [near, far, C2])
+    hit = ranges < MAX_RANGE
+    cl = clusters_of(ranges, pose)
+    # C2 alone (between no-returns); the far circle on both sides of the near one
+    assert cl.n_clusters == 4
+    assert cl.counts.sum() == hit.sum() and np.array_equal(np.sort(cl.rays), np.flatnonzero(hit))
+    np.testing.assert_array_equal(cl.points, scan_points(ranges, ANGLES, np.zeros(2), 0.0)[cl.rays])
+    labels = cl.ray_labels()
+    near_rays = np.flatnonzero(np.abs(ranges - 1.7) < 0.05)  # the near circle's front
+    assert len(np.unique(labels[near_rays])) == 1
+    assert np.all(labels[~hit] == -1)
+    # each cluster's points are consecutive rays
+    for k in range(cl.n_clusters):
+        rays = cl.rays[cl.first[k]:cl.stop[k]]
+        assert np.all(np.diff(rays) == 1)
+    # the paper: split at no-returns only
+    assert clusters_of(ranges, pose, split_jump=np.inf).n_clusters == 2
+
+
+def test_cluster_scan_of_unsorted_rays_labels_the_rays_as_given():
+    ranges = scan(POSE, [C1, C2], [WALL])
+    base = clusters_of(ranges).ray_labels()
+    order = np.random.default_rng(1).permutation(R)
+    cl = cluster_scan(ranges[order], ANGLES[order], MAX_RANGE, np.array(POSE[:2]), POSE[2], 0.3)
+    np.testing.assert_array_equal(cl.ray_labels(), base[order])
+
+
+def test_a_scan_of_a_known_circle_fits_that_circle():
+    c, r = np.array([2.0, 1.0]), 0.5
+    cl = clusters_of(scan(POSE, [(c, r)]))
+    assert cl.n_clusters == 1
+    fits = fit_circles(cl)
+    assert fits.fitted[0]
+    np.testing.assert_allclose(fits.center[0], c, atol=1e-9)
+    np.testing.assert_allclose(fits.radius[0], r, atol=1e-9)
+    circles = cover_clusters(cl, fits, max_cluster_length=0.6)
+    assert len(circles) == 1  # a round cluster is one circle, however long its arc
+    np.testing.assert_allclose(circles.center[0], c, atol=1e-9)
+    np.testing.assert_allclose(circles.radius[0], r, atol=1e-9)
+    # too big for max_fit_radius, too few points, or a straight wall: not a round object
+    assert not fit_circles(cl, max_fit_radius=0.4).fitted[0]
+    assert not fit_circles(cl, min_fit_points=cl.counts[0] + 1).fitted[0]
+    assert not fit_circles(clusters_of(scan(POSE, [], [WALL]))).fitted.any()
+
+
+def test_a_straight_wall_is_covered_by_pieces_no_longer_than_max_cluster_length():
+    ranges = scan(POSE, [], [WALL])
+    cl = clusters_of(ranges)
+    assert cl.n_clusters == 1
+    length = np.hypot(*(cl.points[-1] - cl.points[0]))
+    for L in (0.3, 0.6, 1.0):
+        circles = cover_clusters(cl, fit_circles(cl, max_fit_radius=L / 2), L)
+        assert len(circles) == int(np.ceil(length / L))
+        # the pieces partition the cluster's points in order, each no longer than L
+        np.testing.assert_array_equal(circles.start[1:], circles.stop[:-1])
+        assert circles.start[0] == 0 and circles.stop[-1] == cl.counts[0]
+        for i in range(len(circles)):
+            p = cl.points[circles.start[i]:circles.stop[i]]
+            assert np.hypot(*np.diff(p, axis=0).T).sum() <= L + 1e-9
+            assert np.all(np.hypot(*(p - circles.center[i]).T) <= circles.radius[i] + 1e-12)
+    # max_cluster_length = 0: the paper's one circle for the whole wall
+    assert len(cover_clusters(cl, fit_circles(cl), 0.0)) == 1
+
+
+def test_drop_peers_drops_exactly_the_circles_on_a_peer():
+    cl = clusters_of(scan(POSE, [C1, C2], [WALL]))
+    circles = cover_clusters(cl, fit_circles(cl, max_fit_radius=0.5), 1.0)
+    assert drop_peers(circles, cl, None) is circles
+    kept = drop_peers(circles, cl, np.array([C2[0]]), np.array([C2[1]]))
+    on_c2 = np.hypot(*(circles.center - C2[0]).T) < 0.03
+    assert on_c2.sum() == 1 and len(kept) == len(circles) - 1
+    np.testing.assert_array_equal(kept.center, circles.center[~on_c2])
+    np.testing.assert_array_equal(kept.radius, circles.radius[~on_c2])
+    # a peer disc that holds only some of a circle's points drops nothing
+    i = int(np.flatnonzero(on_c2)[0])
+    edge = cl.points[circles.start[i]]
+    part = drop_peers(circles, cl, edge[None], np.array([0.05]), peer_margin=0.0)
+    assert len(part) == len(circles)
+
+
+def test_keep_nearest_keeps_the_max_circles_smallest_gaps_nearest_first():
+    cl = clusters_of(scan(POSE, [C1, C2], [WALL]))
+    circles = cover_clusters(cl, fit_circles(cl, max_fit_radius=0.5), 1.0)
+    gap = np.hypot(*(circles.center - POSE[:2]).T) - circles.radius
+    for m in (1, 3, len(circles) + 5):
+        near = keep_nearest(circles, np.array(POSE[:2]), m)
+        expect = np.sort(gap)[:m]
+        np.testing.assert_array_equal(np.hypot(*(near.center - POSE[:2]).T) - near.radius, expect)
+    assert len(keep_nearest(circles, np.array(POSE[:2]), 0)) == 0
+
+
+def test_scan_to_circles_is_the_composition_of_the_stages():
+    ranges = scan(POSE, [C1, C2], [WALL], noise=0.003, seed=2)
+    pos = np.array(POSE[:2])
+    peers, peer_r = np.array([C2[0]]), np.array([C2[1]])
+    cl = cluster_scan(ranges, ANGLES, MAX_RANGE, pos, POSE[2], 0.3)
+    circles = cover_clusters(cl, fit_circles(cl, 0.3), 0.6)
+    circles = keep_nearest(drop_peers(circles, cl, peers, peer_r, 0.15), pos, 12)
+    c, r = circles_of(ranges, split_jump=0.3, max_cluster_length=0.6, peer_positions=peers,
+                      peer_radii=peer_r, max_circles=12)
+    np.testing.assert_array_equal(c, circles.center)
+    np.testing.assert_array_equal(r, circles.radius)
