@@ -27,20 +27,21 @@ import numpy as np  # noqa: E402
 from common import Observed, add_results_args, outcome, save_results  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-VARIANTS: dict[str, dict] = {
+VARIANTS: dict[str, dict] = {  # name -> PlannerConfig.replace(...) sections
     "best": {},
-    "bezier (control points)": {"basis": "bezier"},
-    "supporting regions": {"region_mode": "supporting"},
-    "supporting regions, bezier": {"region_mode": "supporting", "basis": "bezier"},
-    "no cluster splitting": {"split_jump": 1e9, "max_cluster_length": 0.0},
-    "no obstacle hyperplanes": {"obstacle_hyperplanes": False},
-    "box limits": {"limit_norm": "box"},
-    "waypoint equalities": {"waypoint_mode": "equality"},
-    "previous plan unchecked": {"check_previous": False},
-    "no right-hand rule": {"deadlock_time": 0.0},
-    "right-hand rule, never left": {"deadlock_wall_aware": False},
-    "measured acceleration": {"initial_acceleration": "measured"},
-    "proxsuite backend": {"backend": "proxsuite"},
+    "bezier (control points)": {"trajectory": {"basis": "bezier"}},
+    "supporting regions": {"regions": {"mode": "supporting"}},
+    "supporting regions, bezier": {"regions": {"mode": "supporting"},
+                                   "trajectory": {"basis": "bezier"}},
+    "no cluster splitting": {"perception": {"split_jump": 1e9, "max_cluster_length": 0.0}},
+    "no obstacle hyperplanes": {"regions": {"obstacle_hyperplanes": False}},
+    "box limits": {"trajectory": {"limit_norm": "box"}},
+    "waypoint equalities": {"waypoints": {"mode": "equality"}},
+    "previous plan unchecked": {"fallback": {"check_previous": False}},
+    "no right-hand rule": {"deadlock": {"rule": "none"}},
+    "right-hand rule, never left": {"deadlock": {"wall_aware": False}},
+    "measured acceleration": {"trajectory": {"initial_acceleration": "measured"}},
+    "proxsuite backend": {"solver": {"backend": "proxsuite"}},
 }
 FINE_STEP = 0.01
 

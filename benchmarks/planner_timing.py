@@ -39,7 +39,7 @@ PRESETS = {
     "paper": PlannerConfig.paper,
     "best": PlannerConfig.best,
     # the reference for row selection (planner.row_selection), measured in the same run
-    "best, all rows": lambda: PlannerConfig.best().replace(row_selection=False),
+    "best, all rows": lambda: PlannerConfig.best().replace(solver={"row_selection": False}),
 }
 BACKENDS = ("proxsuite", "daqp")
 
@@ -109,7 +109,7 @@ def main() -> None:
     print("|---|---|---:|---:|---:|---:|---:|---:|")
     for preset, make in PRESETS.items():
         for backend in BACKENDS:
-            cfg = make().replace(backend=backend)
+            cfg = make().replace(solver={"backend": backend})
             for k in args.neighbours:
                 r = replanning_times(cfg, k, args.steps, args.repeats)
                 print(f"| {preset} | {backend} | {k} ({r['peers']:.0f} heard) | "
@@ -128,7 +128,8 @@ def main() -> None:
         cfg = PRESETS[preset]()
         for n in (8, 16):
             r = real_time_factor(cfg, n, args.rtf_steps)
-            print(f"| {preset} ({cfg.backend}) | {n} | {r['rtf']:.2f} | {r['ms_per_step']:.1f} | "
+            print(f"| {preset} ({cfg.solver.backend}) | {n} | {r['rtf']:.2f} | "
+                  f"{r['ms_per_step']:.1f} | "
                   f"{r['plan_ms']:.2f} | {r['mean_active']:.1f} |", flush=True)
             rtf_rows.append([preset, n, f"{r['rtf']:.2f}", f"{r['ms_per_step']:.1f}",
                              f"{r['plan_ms']:.2f}", f"{r['mean_active']:.1f}"])

@@ -38,7 +38,7 @@ def episode(task: tuple) -> dict:
     tracker, preset, robot, n, seed, max_cycles, lag = task
     env = mrenv.parallel_env("intersection", num_robots=n, robot=robot, max_cycles=max_cycles,
                              **GROUND_GEOMETRY)
-    cfg = getattr(PlannerConfig, preset)().replace(dd_tracker=tracker)
+    cfg = PlannerConfig.preset(preset).replace(tracking={"diff_drive": tracker})
     lag_cycles = int(round(lag / env.config.dt))
     errors, times, speeds, fallbacks = [], [], [], 0
 

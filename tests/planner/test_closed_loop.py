@@ -43,6 +43,6 @@ def test_intersection_8_holonomic() -> None:
 
 @pytest.mark.parametrize("tracker", ["mpc", "offset"])
 def test_intersection_4_diff_drive(tracker: str) -> None:
-    cfg = PlannerConfig.best().replace(dd_tracker=tracker)
+    cfg = PlannerConfig.best().replace(tracking={"diff_drive": tracker})
     check(*run(8, cfg, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
                max_cycles=2500))

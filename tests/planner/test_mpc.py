@@ -102,11 +102,11 @@ def test_bad_sizes_are_rejected() -> None:
     with pytest.raises(ValueError, match="step"):
         UnicycleMPC(horizon=0.05, step=0.1)
     with pytest.raises(ConfigError, match="mpc_step"):
-        PlannerConfig(mpc_step=3.0, mpc_horizon=2.0)
+        PlannerConfig(tracking={"mpc_step": 3.0, "mpc_horizon": 2.0})
     with pytest.raises(ConfigError, match="mpc_horizon"):
-        PlannerConfig(mpc_horizon=4.0)
-    with pytest.raises(ConfigError, match="dd_tracker"):
-        PlannerConfig(dd_tracker="pure_pursuit")
+        PlannerConfig(tracking={"mpc_horizon": 4.0})
+    with pytest.raises(ConfigError, match="diff_drive"):
+        PlannerConfig(tracking={"diff_drive": "pure_pursuit"})
 
 
 def burger_obs(layout, **kw) -> np.ndarray:
@@ -120,7 +120,8 @@ def burger_obs(layout, **kw) -> np.ndarray:
 @pytest.mark.parametrize("tracker", ["mpc", "offset"])
 def test_planner_uses_the_chosen_tracker(tracker: str) -> None:
     layout = standalone_layout()
-    pol = QPPlanner("robot_0", layout, PlannerConfig.best().replace(dd_tracker=tracker))
+    cfg = PlannerConfig.best().replace(tracking={"diff_drive": tracker})
+    pol = QPPlanner("robot_0", layout, cfg)
     action = pol.act(burger_obs(layout))
     assert pol.last_plan.stats.tracker == tracker
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0)
@@ -130,7 +131,7 @@ def test_planner_uses_the_chosen_tracker(tracker: str) -> None:
 def test_failed_mpc_falls_back_to_offset_law(monkeypatch: pytest.MonkeyPatch) -> None:
     layout = standalone_layout()
     pol = QPPlanner("robot_0", layout, PlannerConfig.best())
-    monkeypatch.setattr(pol.mpc.backend, "solve", lambda *a, **k: infeasible())
+    monkeypatch.setattr(pol.trackers[1].mpc.backend, "solve", lambda *a, **k: infeasible())
     action = pol.act(burger_obs(layout))
     assert pol.last_plan.stats.tracker == "offset"
     assert np.isfinite(action).all()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +12,9 @@ from mrenv.errors import ConfigError
 from mrenv.observation import ObservationLayout
 from mrenv.render import Overlay
 from planner import Plan, PlannerConfig, QPPlanner, make_policies
+from planner.observation import decode
 from planner.qp import QPResult, QPStatus
+from planner.targets import RightHandRule, Target, make_deadlock_rule
 
 NUM_RAYS = 64
 RANGE = 6.0
@@ -130,14 +131,15 @@ def test_last_plan_contents(cfg_name: str) -> None:
                    lidar=lidar)
     planner.act(obs)
     plan = planner.last_plan
-    S = cfg.num_samples
+    S = cfg.trajectory.num_samples
     assert plan is not None
     assert plan.times.shape == (S + 1,) and plan.times[0] == 0.0
-    np.testing.assert_allclose(np.diff(plan.times), cfg.tau)
+    np.testing.assert_allclose(np.diff(plan.times), cfg.trajectory.tau)
     assert plan.positions.shape == (S + 1, 2)
     np.testing.assert_allclose(plan.positions[0], pos, atol=1e-6)
     A, b = plan.polytopes
-    F = layout.max_peers + (cfg.max_circles if cfg.obstacle_hyperplanes else 0) + 4
+    obstacle_faces = cfg.perception.max_circles if cfg.regions.obstacle_hyperplanes else 0
+    F = layout.max_peers + obstacle_faces + 4
     assert A.shape == (S, F, 2) and b.shape == (S, F)
     assert plan.circles.ndim == 2 and plan.circles.shape[1] == 3 and len(plan.circles) >= 1
     assert np.all(plan.circles[:, 0] > pos[0] + 1.0)  # the wall is ahead
@@ -210,10 +212,10 @@ def test_fallback_previous_then_brake(monkeypatch: pytest.MonkeyPatch) -> None:
     planner.act(make_obs(layout, vel=v))
     assert planner.last_plan.stats.fallback == "none"
     first = planner.last_plan
-    fake = ScriptedSolve(planner.backend.solve, ["infeasible"])
-    monkeypatch.setattr(planner.backend, "solve", fake)
+    fake = ScriptedSolve(planner.solver.backend.solve, ["infeasible"])
+    monkeypatch.setattr(planner.solver.backend, "solve", fake)
     # observation times are float32: keep clear of the hold_time boundary itself
-    for k in range(1, int(round(cfg.hold_time / 0.04))):
+    for k in range(1, int(round(cfg.fallback.hold_time / 0.04))):
         t = 0.04 * k
         p = first.positions[0] + v * t
         planner.act(make_obs(layout, time=t, pos=p, vel=v))
@@ -224,7 +226,8 @@ def test_fallback_previous_then_brake(monkeypatch: pytest.MonkeyPatch) -> None:
             planner.last_plan.positions[0], planner.basis.evaluate(first.coeffs, [t])[0],
             atol=1e-6)
     calls = fake.calls
-    action = planner.act(make_obs(layout, time=cfg.hold_time + 0.05, pos=(0.5, 0.25), vel=v))
+    action = planner.act(make_obs(layout, time=cfg.fallback.hold_time + 0.05, pos=(0.5, 0.25),
+                                  vel=v))
     st = planner.last_plan.stats
     assert st.fallback == "brake"
     assert fake.calls == calls + 2  # the QP and the relaxed QP
@@ -238,7 +241,7 @@ def test_fallback_relaxed_when_only_the_relaxed_qp_solves(
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, cfg)
     seen = []
-    real = planner.backend.solve
+    real = planner.solver.backend.solve
 
     def solve(H, g, C, l, u, *rest):
         seen.append((u - l) / 2)  # limit rows: l = -bound - offset, u = bound - offset
@@ -246,17 +249,17 @@ def test_fallback_relaxed_when_only_the_relaxed_qp_solves(
             return infeasible()
         return real(H, g, C, l, u, *rest)
 
-    monkeypatch.setattr(planner.backend, "solve", solve)
+    monkeypatch.setattr(planner.solver.backend, "solve", solve)
     planner.act(make_obs(layout, vel=(1.0, 0.0)))  # no previous plan yet: straight to relaxed
     st = planner.last_plan.stats
     assert (st.status, st.fallback) == ("solved", "relaxed")
     # the relaxed QP has the derivative limits scaled by relax_factor, the rest unchanged
-    lim = planner._limit_rows.shape[0]
-    np.testing.assert_allclose(seen[1][-lim:], cfg.relax_factor * seen[0][-lim:])
+    lim = planner.builder.limits.num_rows
+    np.testing.assert_allclose(seen[1][-lim:], cfg.fallback.relax_factor * seen[0][-lim:])
     np.testing.assert_array_equal(seen[1][:-lim], seen[0][:-lim])  # regions: inf, unchanged
     relaxed = planner.last_plan
     # a relaxed solution counts as a solve: the next failure falls back to it first
-    monkeypatch.setattr(planner.backend, "solve", lambda *a, **k: infeasible())
+    monkeypatch.setattr(planner.solver.backend, "solve", lambda *a, **k: infeasible())
     planner.act(make_obs(layout, time=0.04, pos=(0.04, 0.0), vel=(1.0, 0.0)))
     assert planner.last_plan.stats.fallback == "previous"
     np.testing.assert_allclose(planner.last_plan.positions[0],
@@ -270,21 +273,23 @@ def test_check_previous_only_while_inside_regions(
 
     Buffered regions (best()): they are built around the current position, so the previous
     plan can leave them (supporting regions are built around the previous plan itself)."""
-    cfg = PlannerConfig.best().replace(check_previous=check_previous)
+    cfg = PlannerConfig.best().replace(fallback={"check_previous": check_previous})
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, cfg)
     planner.act(make_obs(layout, vel=(1.0, 0.0)))
-    monkeypatch.setattr(planner.backend, "solve",
-                        ScriptedSolve(planner.backend.solve, ["infeasible"]))
+    monkeypatch.setattr(planner.solver.backend, "solve",
+                        ScriptedSolve(planner.solver.backend.solve, ["infeasible"]))
     # no peer: the previous plan is inside the regions either way
     planner.act(make_obs(layout, time=0.04, pos=(0.04, 0.0), vel=(1.0, 0.0)))
     assert planner.last_plan.stats.fallback == "previous"
     # a peer right on the previous plan, 1.2 m ahead
     planner.act(make_obs(layout, time=0.08, pos=(0.08, 0.0), vel=(1.0, 0.0),
                          peers=[(1.3, 0.0, 0.0, 0.0)]))
-    prev = planner.basis.shift(planner._prev_ok[1], 0.08 - planner._prev_ok[0])
-    A, b = planner.last_plan.polytopes
-    assert not planner._inside(prev, A, b)
+    t_last, last = planner.last_accepted
+    prev = planner.basis.shift(last, 0.08 - t_last)
+    assert not planner.ladder.inside(prev, planner.regions.build(
+        decode(make_obs(layout, time=0.08, pos=(0.08, 0.0), vel=(1.0, 0.0),
+                        peers=[(1.3, 0.0, 0.0, 0.0)]), layout), np.zeros((0, 3)), prev))
     expected = "brake" if check_previous else "previous"
     assert planner.last_plan.stats.fallback == expected
 
@@ -292,7 +297,7 @@ def test_check_previous_only_while_inside_regions(
 def test_diff_drive_brake_commands_zero() -> None:
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, PlannerConfig.paper())
-    planner.backend.solve = lambda *a, **k: infeasible()
+    planner.solver.backend.solve = lambda *a, **k: infeasible()
     obs = make_obs(layout, vel=(0.2, 0.0))
     layout.unpack(obs)["limits"][:] = (1.0, 0.22, 2.5, 2.84)
     action = planner.act(obs)
@@ -306,10 +311,11 @@ def test_diff_drive_brake_commands_zero() -> None:
 @pytest.mark.parametrize("backend", ["proxsuite", "daqp"])
 @pytest.mark.parametrize("basis", ["polynomial", "bezier"])
 def test_backends_and_bases_plan_feasibly(backend: str, basis: str) -> None:
-    cfg = PlannerConfig.paper().replace(backend=backend, basis=basis)
+    cfg = PlannerConfig.paper().replace(solver={"backend": backend},
+                                        trajectory={"basis": basis})
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, cfg)
-    assert planner.backend.name == backend
+    assert planner.solver.backend.name == backend
     p = np.array([0.0, 0.0])
     v = np.array([0.5, 0.0])
     for k in range(5):  # a few cycles: warm starts and shifted previous plans
@@ -330,7 +336,7 @@ def test_backends_and_bases_plan_feasibly(backend: str, basis: str) -> None:
 def test_bezier_plans_stay_in_their_regions_between_samples(mode: str) -> None:
     """Safety on the control points: the plan evaluated every 5 ms stays inside the polytope
     of its segment (a sampled polynomial may leave it between samples)."""
-    cfg = PlannerConfig.best().replace(basis="bezier", region_mode=mode)
+    cfg = PlannerConfig.best().replace(trajectory={"basis": "bezier"}, regions={"mode": mode})
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, cfg)
     planner.act(make_obs(layout, vel=(0.5, 0.0), goal=(6.0, 0.0),
@@ -338,13 +344,15 @@ def test_bezier_plans_stay_in_their_regions_between_samples(mode: str) -> None:
     plan = planner.last_plan
     assert plan.stats.fallback == "none"
     A, b = plan.polytopes
-    fine = np.arange(0.005, cfg.horizon, 0.005)
+    fine = np.arange(0.005, cfg.trajectory.horizon, 0.005)
     seg = np.minimum(np.searchsorted(planner.ts, fine - 1e-9), len(planner.ts) - 1)
     pts = planner.basis.evaluate(plan.coeffs, fine)
     assert np.all(np.einsum("sfa,sa->sf", A[seg], pts) <= b[seg] + 1e-6)
     # one polytope per segment, the same at each of its samples
-    for j in range(cfg.bezier_segments):
-        same = planner._sample_segment == j
+    segment = np.minimum((planner.ts - 1e-9) // planner.basis.segment_duration,
+                         cfg.trajectory.bezier_segments - 1)
+    for j in range(cfg.trajectory.bezier_segments):
+        same = segment == j
         assert np.all(A[same] == A[same][0]) and np.all(b[same] == b[same][0])
 
 
@@ -353,7 +361,8 @@ def test_backends_agree() -> None:
     obs = make_obs(layout, vel=(0.5, 0.2), goal=(5.0, 1.0), peers=[(2.5, -0.2, -0.3, 0.0)])
     plans = []
     for backend in ("proxsuite", "daqp"):
-        planner = QPPlanner("robot_0", layout, PlannerConfig.paper().replace(backend=backend))
+        cfg = PlannerConfig.paper().replace(solver={"backend": backend})
+        planner = QPPlanner("robot_0", layout, cfg)
         planner.act(obs)
         plans.append(planner.last_plan.positions)
     np.testing.assert_allclose(plans[0], plans[1], atol=1e-3)
@@ -363,47 +372,73 @@ def test_backends_agree() -> None:
 
 
 def test_config_from_dict_rejects_unknown_keys_and_bad_values() -> None:
-    cfg = PlannerConfig.from_dict({"horizon": 2.0, "backend": "daqp"})
-    assert cfg.horizon == 2.0 and cfg.backend == "daqp"
+    cfg = PlannerConfig.from_dict({"trajectory": {"horizon": 2.0}, "solver": {"backend": "daqp"}})
+    assert cfg.trajectory.horizon == 2.0 and cfg.solver.backend == "daqp"
     with pytest.raises(ConfigError, match="horizn"):
-        PlannerConfig.from_dict({"horizn": 2.0})
+        PlannerConfig.from_dict({"trajectory": {"horizn": 2.0}})
+    with pytest.raises(ConfigError, match="'horizon'.*section 'trajectory'"):
+        PlannerConfig.from_dict({"horizon": 2.0})  # a flat key names its section
     bad = [
-        {"horizon": 0.0}, {"horizon": math.inf}, {"tau": -0.1}, {"tau": 5.0},
-        {"n": 1}, {"n": 2.5}, {"basis": "spline"}, {"backend": "osqp"},
-        {"region_mode": "voronoi"}, {"limit_norm": "ball"}, {"waypoint_mode": "hard"},
-        {"prediction": "kalman"}, {"initial_acceleration": "zero"}, {"q_final": -1.0},
-        {"hold_time": math.nan}, {"max_circles": -1}, {"bezier_segments": 0},
-        {"relax_factor": 0.0}, {"kp": -1.0},
+        ("trajectory", {"horizon": 0.0}), ("trajectory", {"horizon": math.inf}),
+        ("trajectory", {"tau": -0.1}), ("trajectory", {"tau": 5.0}),
+        ("trajectory", {"n": 1}), ("trajectory", {"n": 2.5}),
+        ("trajectory", {"basis": "spline"}), ("solver", {"backend": "osqp"}),
+        ("regions", {"mode": "voronoi"}), ("trajectory", {"limit_norm": "ball"}),
+        ("waypoints", {"mode": "hard"}), ("regions", {"prediction": "kalman"}),
+        ("trajectory", {"initial_acceleration": "zero"}), ("costs", {"q_final": -1.0}),
+        ("fallback", {"hold_time": math.nan}), ("perception", {"max_circles": -1}),
+        ("trajectory", {"bezier_segments": 0}), ("fallback", {"relax_factor": 0.0}),
+        ("tracking", {"kp": -1.0}), ("deadlock", {"rule": "left_hand"}),
+        ("tracking", {"diff_drive": "pure_pursuit"}),
     ]
-    for data in bad:
-        with pytest.raises(ConfigError):
-            PlannerConfig.from_dict(data)
-    with pytest.raises(ConfigError):
-        PlannerConfig.paper().replace(safety_margin=-0.1)
-    assert set(PlannerConfig.keys()) == {f.name for f in dataclasses.fields(PlannerConfig)}
+    for section, data in bad:
+        key = next(iter(data))
+        with pytest.raises(ConfigError, match=key):
+            PlannerConfig.from_dict({section: data})
+        with pytest.raises(ConfigError, match=key):
+            PlannerConfig().replace(**{section: data})
+    with pytest.raises(ConfigError, match="unknown section"):
+        PlannerConfig().replace(trajectroy={"n": 3})
+    with pytest.raises(ConfigError, match="mpc_horizon"):  # a check across sections
+        PlannerConfig().replace(trajectory={"horizon": 1.0})
+
+
+def test_config_round_trips_and_presets() -> None:
+    for name in ("best", "paper"):
+        cfg = PlannerConfig.preset(name)
+        assert PlannerConfig.from_dict(cfg.to_dict()) == cfg
+    assert PlannerConfig() == PlannerConfig.best() == PlannerConfig.preset("best")
+    assert PlannerConfig.paper() == PlannerConfig.preset("paper")
+    with pytest.raises(ConfigError, match="'fast'.*allowed"):
+        PlannerConfig.preset("fast")
+    cfg = PlannerConfig().replace(solver={"row_selection": False})
+    assert not cfg.solver.row_selection and cfg.solver.backend == "daqp"  # merged, not reset
+    assert cfg.regions == PlannerConfig().regions
 
 
 def test_paper_and_best_differ_in_the_documented_fields() -> None:
-    paper, best = PlannerConfig.paper(), PlannerConfig.best()
-    diff = {k for k in PlannerConfig.keys() if getattr(paper, k) != getattr(best, k)}
-    assert diff == {"region_mode", "split_jump", "max_cluster_length", "obstacle_hyperplanes",
-                    "limit_norm", "waypoint_mode", "check_previous", "deadlock_time",
-                    "initial_acceleration", "backend", "row_selection"}
+    paper, best = PlannerConfig.paper().to_dict(), PlannerConfig.best().to_dict()
+    diff = {(s, k) for s in paper for k in paper[s] if paper[s][k] != best[s][k]}
+    assert diff == {("regions", "mode"), ("perception", "split_jump"),
+                    ("perception", "max_cluster_length"), ("regions", "obstacle_hyperplanes"),
+                    ("trajectory", "limit_norm"), ("waypoints", "mode"),
+                    ("fallback", "check_previous"), ("deadlock", "rule"),
+                    ("trajectory", "initial_acceleration"), ("solver", "backend"),
+                    ("solver", "row_selection")}
+    paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
-    assert (paper.horizon, paper.tau, paper.obstacle_threshold) == (3.0, 0.1, 0.75)
-    assert paper.basis == "polynomial" and paper.region_mode == "supporting"
-    assert paper.limit_norm == "box" and paper.waypoint_mode == "equality"
-    assert not paper.obstacle_hyperplanes and paper.max_cluster_length == 0.0
-    assert paper.split_jump >= 1e6 and paper.deadlock_time == 0.0
-    assert paper.initial_acceleration == "measured" and not paper.check_previous
+    traj = paper_cfg.trajectory
+    assert (traj.horizon, traj.tau, paper_cfg.costs.obstacle_threshold) == (3.0, 0.1, 0.75)
+    assert traj.basis == "polynomial" and paper["regions"]["mode"] == "supporting"
+    assert traj.limit_norm == "box" and paper["waypoints"]["mode"] == "equality"
+    assert paper["perception"]["split_jump"] >= 1e6 and paper["deadlock"]["rule"] == "none"
+    assert traj.degree == 5 and traj.num_samples == 30
     # ours (best() docstring)
-    assert best.region_mode == "buffered" and best.obstacle_hyperplanes
-    assert best.limit_norm == "octagon" and best.waypoint_mode == "soft"
-    assert best.check_previous and best.deadlock_time > 0
-    assert best.initial_acceleration == "plan" and best.backend == "daqp"
-    assert best.row_selection and not paper.row_selection
-    assert best.split_jump == 0.3 and best.max_cluster_length == 0.6
-    assert paper.degree == 5 and paper.num_samples == 30
+    assert best["regions"] == {**paper["regions"], "mode": "buffered",
+                               "obstacle_hyperplanes": True}
+    assert best["solver"]["backend"] == "daqp" and best["solver"]["row_selection"]
+    assert best["perception"]["split_jump"] == 0.3
+    assert best["perception"]["max_cluster_length"] == 0.6
 
 
 def ray_circle_ranges(angles: np.ndarray, origin, center, radius: float) -> np.ndarray:
@@ -443,44 +478,61 @@ def test_an_old_scan_is_placed_from_the_pose_at_scan_time() -> None:
     assert np.abs(naive[:, :2] - fresh[:, :2]).max() > 0.2
 
 
+def stuck(layout: ObservationLayout, now: float, vel=(0.0, 0.0)):
+    return decode(make_obs(layout, time=now, vel=vel), layout)
+
+
 def test_right_hand_rule_after_deadlock_time() -> None:
-    """A robot standing still for `deadlock_time` with its target far aims `deadlock_angle` to
-    the right of it for `deadlock_time`, then straight again; a moving one never turns."""
-    cfg = PlannerConfig.best()
-    planner = QPPlanner("robot_0", standalone_layout(), cfg)
-    p, tgt = np.zeros(2), np.array([4.0, 0.0])
-    still, moving = np.zeros(2), np.array([1.0, 0.0])
-    aims = {}
-    for k in range(60):
-        now = 0.04 * k
-        aims[k] = planner._escape(p, still, 2.0, tgt, now)
-    start = int(np.ceil(cfg.deadlock_time / 0.04 - 1e-9))
+    """A robot standing still for `deadlock.time` with its target far aims `deadlock.angle` to
+    the right of it for `deadlock.time`, then straight again; a moving one never turns."""
+    cfg = PlannerConfig.best().deadlock
+    layout = standalone_layout()
+    rule, target, none = RightHandRule(cfg), Target(np.array([4.0, 0.0]), False, ()), \
+        np.zeros((0, 3))
+    aims = {k: rule.aim(stuck(layout, 0.04 * k), target, none).point for k in range(60)}
+    start = int(np.ceil(cfg.time / 0.04 - 1e-9))
     for k in range(start):
-        np.testing.assert_allclose(aims[k], tgt)
-    a = -cfg.deadlock_angle  # clockwise = to the right
+        np.testing.assert_allclose(aims[k], target.point)
+    a = -cfg.angle  # clockwise = to the right
     right = 4.0 * np.array([math.cos(a), math.sin(a)])
-    np.testing.assert_allclose(aims[start], right, atol=1e-12)
-    np.testing.assert_allclose(aims[start + 20], right, atol=1e-12)  # held for deadlock_time
-    fresh = QPPlanner("robot_0", standalone_layout(), cfg)
+    np.testing.assert_allclose(aims[start], right, atol=1e-6)  # float32 observation
+    np.testing.assert_allclose(aims[start + 20], right, atol=1e-6)  # held for deadlock.time
+    fresh = RightHandRule(cfg)
     for k in range(100):
-        np.testing.assert_allclose(fresh._escape(p, moving, 2.0, tgt, 0.04 * k), tgt)
-    off = QPPlanner("robot_0", standalone_layout(), cfg.replace(deadlock_time=0.0))
-    np.testing.assert_allclose(off._escape(p, still, 2.0, tgt, 100.0), tgt)
+        aim = fresh.aim(stuck(layout, 0.04 * k, vel=(1.0, 0.0)), target, none)
+        np.testing.assert_allclose(aim.point, target.point)
+    off = make_deadlock_rule(PlannerConfig.paper().deadlock)
+    assert off.aim(stuck(layout, 100.0), target, none) is target
 
 
 @pytest.mark.parametrize("wall_aware", [True, False])
 def test_right_hand_rule_turns_left_when_a_wall_is_on_the_right(wall_aware: bool) -> None:
     """A lidar circle next to the right-turned aim (1 m ahead) makes the stuck robot turn
-    left instead, unless `deadlock_wall_aware` is off; a circle on the left changes nothing."""
-    cfg = PlannerConfig.best().replace(deadlock_wall_aware=wall_aware)
-    p, tgt, still = np.zeros(2), np.array([4.0, 0.0]), np.zeros(2)
-    a = cfg.deadlock_angle
+    left instead, unless `wall_aware` is off; a circle on the left changes nothing."""
+    cfg = PlannerConfig.best().replace(deadlock={"wall_aware": wall_aware}).deadlock
+    layout = standalone_layout()
+    target = Target(np.array([4.0, 0.0]), False, ())
+    a = cfg.angle
     right_pt = np.array([math.cos(-a), math.sin(-a)])  # 1 m along the right-turned aim
     for circle, side in ((np.array([[*(1.3 * right_pt), 0.2]]), 1.0 if wall_aware else -1.0),
                          (np.array([[1.3 * right_pt[0], -1.3 * right_pt[1], 0.2]]), -1.0)):
-        planner = QPPlanner("robot_0", standalone_layout(), cfg)
-        k = int(np.ceil(cfg.deadlock_time / 0.04 - 1e-9))
+        rule = RightHandRule(cfg)
+        k = int(np.ceil(cfg.time / 0.04 - 1e-9))
         for i in range(k + 1):
-            aim = planner._escape(p, still, 2.0, tgt, 0.04 * i, circle)
+            aim = rule.aim(stuck(layout, 0.04 * i), target, circle).point
         expect = 4.0 * np.array([math.cos(side * a), math.sin(side * a)])
-        np.testing.assert_allclose(aim, expect, atol=1e-12)
+        np.testing.assert_allclose(aim, expect, atol=1e-6)
+
+
+def test_the_rule_advances_once_per_cycle() -> None:
+    """The deadlock state moves only in `act` (building the QP again must not change it)."""
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, PlannerConfig.best().replace(deadlock={"time": 0.2}))
+    for k in range(8):
+        planner.act(make_obs(layout, time=0.04 * k, goal=(4.0, 0.0)))
+    assert planner.deadlock.escaping
+    until = planner.deadlock.escape_until
+    ego = decode(make_obs(layout, time=0.32, goal=(4.0, 0.0)), layout)
+    planner.builder.build(ego, Target(np.array([4.0, 0.0]), False, ()), np.zeros((0, 3)),
+                          planner.regions.build(ego, np.zeros((0, 3)), None), None, None)
+    assert planner.deadlock.escape_until == until

@@ -93,8 +93,8 @@ def test_planner_plans_agree_with_and_without_selection(backend: str) -> None:
     """Closed loop driven by the all-rows planners; the selecting ones see the same
     observations and previous plans and must produce the same plans."""
     env = mrenv.parallel_env("circle_swap", num_robots=6, max_cycles=10**6)
-    cfg = PlannerConfig.best().replace(backend=backend)
-    full = make_policies(env, cfg.replace(row_selection=False))
+    cfg = PlannerConfig.best().replace(solver={"backend": backend})
+    full = make_policies(env, cfg.replace(solver={"row_selection": False}))
     sel = make_policies(env, cfg)
     obs, _ = env.reset(seed=1)
     rows_full, rows_sel = [], []
@@ -108,6 +108,6 @@ def test_planner_plans_agree_with_and_without_selection(backend: str) -> None:
                 assert np.allclose(pf.positions, ps.positions, atol=1e-4)
             rows_full.append(pf.stats.qp_rows)
             rows_sel.append(ps.stats.qp_rows)
-            sel[a]._prev_ok = full[a]._prev_ok  # keep both on the same previous plan
+            sel[a].last_accepted = full[a].last_accepted  # keep both on the same previous plan
         obs, *_ = env.step(actions)
     assert np.median(rows_sel) < 0.5 * np.median(rows_full)
