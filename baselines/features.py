@@ -31,7 +31,7 @@ from __future__ import annotations
 import gymnasium
 import numpy as np
 
-from mrenv.observation import ObservationLayout
+from mrenv.observation import BODY_COLS, LIMIT_COLS, WAYPOINT_COLS, ObservationLayout
 from mrenv.sensors import PEER_COLS, footprint_radius
 
 OWN_DIM = 5
@@ -86,27 +86,31 @@ class EgoFeatures:
             return cc * x + ss * y, -ss * x + cc * y
 
         limits = f["limits"]
-        is_dd, vmax, omax = limits[:, 0], np.maximum(limits[:, 1], 1e-6), limits[:, 3]
+        is_dd = limits[:, LIMIT_COLS["is_diff_drive"]]
+        vmax = np.maximum(limits[:, LIMIT_COLS["max_speed"]], 1e-6)
+        omax = limits[:, LIMIT_COLS["max_omega"]]
         pos, vel = f["position"], f["velocity"]
-        radius = f["body"][:, 3]
+        radius = f["body"][:, BODY_COLS["radius"]]
         parts = []
         vx, vy = rot(vel[:, 0], vel[:, 1])
         parts.append(np.column_stack((vx / vmax, vy / vmax,
                                       f["omega"][:, 0] / np.maximum(omax, 1e-6), is_dd, radius)))
 
         wps = f["waypoints"]  # (B, K_w, 4)
-        valid = wps[..., 3] > 0.5
+        valid = wps[..., WAYPOINT_COLS["valid"]] > 0.5
         first = np.argmax(valid, axis=1)
-        tgt = wps[np.arange(b), first, :2]
+        tgt = wps[np.arange(b), first, WAYPOINT_COLS["x"]:WAYPOINT_COLS["y"] + 1]
         tgt = np.where(valid.any(axis=1)[:, None], tgt, pos)
         dx, dy = rot(tgt[:, 0] - pos[:, 0], tgt[:, 1] - pos[:, 1])
         dist = np.hypot(dx, dy)
         unit = np.column_stack((dx, dy)) / np.maximum(dist, 1e-6)[:, None]
         parts.append(np.column_stack((unit, np.minimum(dist, 3.0) / 3.0)))
-        wx, wy = rot(wps[..., 0] - pos[:, None, 0], wps[..., 1] - pos[:, None, 1])
+        W = WAYPOINT_COLS
+        wx, wy = rot(wps[..., W["x"]] - pos[:, None, 0], wps[..., W["y"]] - pos[:, None, 1])
         vm = valid.astype(np.float64)
+        left = wps[..., W["time_left"]]
         parts.append(np.stack((wx * vm / self.waypoint_scale, wy * vm / self.waypoint_scale,
-                               wps[..., 2] * vm / self.time_scale, vm), axis=2).reshape(b, -1))
+                               left * vm / self.time_scale, vm), axis=2).reshape(b, -1))
 
         parts.append(f["lidar"] / self.layout.lidar_range)
         parts.append(f["lidar_age"])
@@ -143,13 +147,15 @@ class EgoFeatures:
         c, s = f["heading"][:, 0], f["heading"][:, 1]
         if not self.rotate_actions:
             c, s = np.ones_like(c), np.zeros_like(s)
-        holo = f["limits"][:, 0] < 0.5
+        holo = f["limits"][:, LIMIT_COLS["is_diff_drive"]] < 0.5
         norm = np.hypot(a[:, 0], a[:, 1])
         scale = np.where(holo, 1.0 / np.maximum(norm, 1.0), 1.0)
         ax, ay = a[:, 0] * scale, a[:, 1] * scale
         world = np.column_stack((c * ax - s * ay, s * ax + c * ay))
         if self.action_mode == "velocity":
-            _, vmax, amax, _ = f["limits"].T
+            limits = f["limits"]
+            vmax = limits[:, LIMIT_COLS["max_speed"]]
+            amax = limits[:, LIMIT_COLS["max_accel"]]
             acc = (world * vmax[:, None] - f["velocity"]) / (self.velocity_tau * amax[:, None])
             world = acc / np.maximum(np.hypot(acc[:, 0], acc[:, 1]), 1.0)[:, None]
         out = np.where(holo[:, None], world, a).astype(np.float32)

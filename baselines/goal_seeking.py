@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from mrenv.observation import ObservationLayout
+from mrenv.observation import LIMIT_COLS, WAYPOINT_COLS, ObservationLayout
 
 
 def velocity_action(v_des: np.ndarray, f: dict[str, np.ndarray], tau: float,
@@ -26,7 +26,9 @@ def velocity_action(v_des: np.ndarray, f: dict[str, np.ndarray], tau: float,
     omega = k_turn * heading error, v = |v_des| cos(error) (turn in place while it is behind).
     Shared by goal seeking and ORCA.
     """
-    is_dd, vmax, amax, omax = f["limits"]
+    limits = f["limits"]
+    is_dd, vmax, amax, omax = (limits[LIMIT_COLS[k]] for k in
+                               ("is_diff_drive", "max_speed", "max_accel", "max_omega"))
     if is_dd > 0.5:
         c, s = f["heading"]
         speed = float(np.hypot(*v_des))
@@ -46,12 +48,12 @@ def velocity_action(v_des: np.ndarray, f: dict[str, np.ndarray], tau: float,
 def next_target(f: dict[str, np.ndarray]) -> tuple[np.ndarray, bool]:
     """(x, y) of the next valid waypoint in decoded fields `f`, and whether it is the last one."""
     wps = f["waypoints"]
-    valid = wps[:, 3] > 0.5
+    valid = wps[:, WAYPOINT_COLS["valid"]] > 0.5
     if not valid.any():
         return f["position"].copy(), True
     k = int(np.argmax(valid))
-    is_last = k + 1 >= len(wps) or wps[k + 1, 3] < 0.5
-    return wps[k, :2].copy(), is_last
+    is_last = k + 1 >= len(wps) or not valid[k + 1]
+    return wps[k, WAYPOINT_COLS["x"]:WAYPOINT_COLS["y"] + 1].copy(), is_last
 
 
 class GoalSeekingPolicy:

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from baselines.goal_seeking import GoalSeekingPolicy, velocity_action
-from mrenv.observation import ObservationLayout
+from mrenv.observation import BODY_COLS, LIMIT_COLS, ObservationLayout
 from mrenv.sensors import PEER_COLS, footprint_radius
 from planner.perception import cluster_scan, cover_clusters, drop_peers, fit_circles
 
@@ -92,8 +92,8 @@ class ORCAPolicy:
         """ORCA's velocity for this robot (world frame) and the decoded fields."""
         f = self.layout.unpack(np.asarray(observation, dtype=np.float64))
         pos, vel = f["position"], f["velocity"]
-        _, vmax, _, _ = f["limits"]
-        radius = float(f["body"][3]) + self.margin
+        vmax = f["limits"][LIMIT_COLS["max_speed"]]
+        radius = float(f["body"][BODY_COLS["radius"]]) + self.margin
         v_pref = self.seeker.desired_velocity(f)
         c, s = math.cos(-self.offset), math.sin(-self.offset)  # rotate to the right
         v_pref = np.array([c * v_pref[0] - s * v_pref[1], s * v_pref[0] + c * v_pref[1]])

@@ -32,6 +32,10 @@ from mrenv.sensors import PEER_COLS, PEER_FIELDS
 WAYPOINT_FIELDS = ("x", "y", "time_left", "valid")
 BODY_FIELDS = ("length", "width", "is_box", "radius")
 LIMIT_FIELDS = ("is_diff_drive", "max_speed", "max_accel", "max_omega")
+# column of each named entry in its field, like `mrenv.sensors.PEER_COLS`
+WAYPOINT_COLS = {name: i for i, name in enumerate(WAYPOINT_FIELDS)}
+BODY_COLS = {name: i for i, name in enumerate(BODY_FIELDS)}
+LIMIT_COLS = {name: i for i, name in enumerate(LIMIT_FIELDS)}
 
 
 @dataclass(frozen=True)

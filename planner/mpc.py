@@ -81,10 +81,10 @@ class UnicycleMPC:
         self._H_const[K:, K:] = 2.0 * w.r_dw * DtD
         reg = np.concatenate((np.full(K, w.r_v + w.r_trust), np.full(K, w.r_w + w.r_trust)))
         self._H_const[np.diag_indices(2 * K)] += 2.0 * reg
-        self._u_nom: np.ndarray | None = None  # (K, 2) previous solution
+        self.u_nominal: np.ndarray | None = None  # (K, 2) the last solution, the next nominal
 
     def reset(self) -> None:
-        self._u_nom = None
+        self.u_nominal = None
         self.backend.reset()
 
     # --- model --------------------------------------------------------------------------------
@@ -123,8 +123,8 @@ class UnicycleMPC:
 
         `elapsed`: time since the previous solve; its inputs shifted by it are the nominal.
         """
-        cold = self._u_nom is None
-        u_nom = self._nominal(elapsed, v_meas, w_meas)
+        cold = self.u_nominal is None
+        u_nom = self.nominal(elapsed, v_meas, w_meas)
         roll = self.rollout(p, theta, u_nom)
         j_nom = self._cost(roll[0], v_meas, w_meas, p_ref, u_nom)
         # From rest the yaw rate has no effect on the linearised positions (d p / d omega is
@@ -133,7 +133,7 @@ class UnicycleMPC:
             sol, res = self._solve_linearised(roll, v_meas, w_meas, p_ref, v_max, w_max,
                                               a_max, u_nom)
             if sol is None:
-                self._u_nom = None
+                self.u_nominal = None
                 self.backend.reset()
                 return np.array([v_meas, w_meas]), res
             # Backtracking on the nonlinear cost: a full step from a slow nominal overshoots
@@ -145,7 +145,7 @@ class UnicycleMPC:
                 if j <= j_nom:
                     break
             u_nom, j_nom, roll = trial, j, trial_roll  # the shortest step if none descends
-        self._u_nom = u_nom
+        self.u_nominal = u_nom
         return u_nom[0].copy(), res
 
     def cost(self, p: np.ndarray, theta: float, v_meas: float, w_meas: float,
@@ -191,13 +191,13 @@ class UnicycleMPC:
             return None, res
         return res.x.reshape(2, K).T, res
 
-    def _nominal(self, elapsed: float, v_meas: float, w_meas: float) -> np.ndarray:
+    def nominal(self, elapsed: float, v_meas: float, w_meas: float) -> np.ndarray:
         """The previous solution shifted by `elapsed` (held at its end); else hold the
         measured inputs."""
         K, h = self.K, self.h
-        if self._u_nom is None:
+        if self.u_nominal is None:
             return np.tile([v_meas, w_meas], (K, 1)).astype(float)
         t_prev = h * np.arange(K)
         t_new = elapsed + t_prev
-        return np.column_stack([np.interp(t_new, t_prev, self._u_nom[:, i]) for i in range(2)])
+        return np.column_stack([np.interp(t_new, t_prev, self.u_nominal[:, i]) for i in range(2)])
 

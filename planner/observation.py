@@ -12,15 +12,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mrenv.observation import BODY_FIELDS, LIMIT_FIELDS, ObservationLayout
+from mrenv.observation import BODY_COLS, LIMIT_COLS, WAYPOINT_COLS, ObservationLayout
 from mrenv.sensors import PEER_COLS, footprint_radius
 
-_LIMIT = {name: i for i, name in enumerate(LIMIT_FIELDS)}
+
+def _pair(cols: dict[str, int], first: str) -> slice:
+    """Columns `first` and the one after it (x, y of a vector)."""
+    return slice(cols[first], cols[first] + 2)
 
 
-def _pair(first: str) -> slice:
-    """Peer columns `first` and the one after it (x, y of a vector)."""
-    return slice(PEER_COLS[first], PEER_COLS[first] + 2)
+@dataclass(frozen=True)
+class Waypoints:
+    """The next K_w waypoints in order: `points` (K_w, 2), `time_left` (K_w,) until each one's
+    stamp (negative when late), `valid` (K_w,) which rows hold one."""
+
+    points: np.ndarray
+    time_left: np.ndarray
+    valid: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -59,7 +67,7 @@ class EgoObservation:
     max_speed: float
     max_accel: float
     max_omega: float
-    waypoints: np.ndarray  # (K_w, 4): x, y, time left, valid
+    waypoints: Waypoints
     lidar: np.ndarray  # (R,) ranges
     lidar_age: float
     peers: PeerStates
@@ -69,12 +77,12 @@ def decode(observation: np.ndarray, layout: ObservationLayout) -> EgoObservation
     """Decode a flat observation of `layout` (any float dtype) into an `EgoObservation`."""
     o = layout.unpack(np.asarray(observation, dtype=np.float64))
     rows = o["peers"]
-    limits = o["limits"]
+    limits, wps = o["limits"], o["waypoints"]
     peers = PeerStates(
         present=rows[:, PEER_COLS["present"]] > 0.5,
-        positions=rows[:, _pair("px")],
-        velocities=rows[:, _pair("vx")],
-        accelerations=rows[:, _pair("ax")],
+        positions=rows[:, _pair(PEER_COLS, "px")],
+        velocities=rows[:, _pair(PEER_COLS, "vx")],
+        accelerations=rows[:, _pair(PEER_COLS, "ax")],
         ages=rows[:, PEER_COLS["age"]],
         radii=footprint_radius(rows[:, PEER_COLS["length"]], rows[:, PEER_COLS["width"]],
                                rows[:, PEER_COLS["is_box"]] > 0.5),
@@ -86,12 +94,14 @@ def decode(observation: np.ndarray, layout: ObservationLayout) -> EgoObservation
         acceleration=o["acceleration"],
         heading=math.atan2(o["heading"][1], o["heading"][0]),
         omega=float(o["omega"][0]),
-        radius=float(o["body"][BODY_FIELDS.index("radius")]),
-        is_diff_drive=bool(limits[_LIMIT["is_diff_drive"]] > 0.5),
-        max_speed=float(limits[_LIMIT["max_speed"]]),
-        max_accel=float(limits[_LIMIT["max_accel"]]),
-        max_omega=float(limits[_LIMIT["max_omega"]]),
-        waypoints=o["waypoints"],
+        radius=float(o["body"][BODY_COLS["radius"]]),
+        is_diff_drive=bool(limits[LIMIT_COLS["is_diff_drive"]] > 0.5),
+        max_speed=float(limits[LIMIT_COLS["max_speed"]]),
+        max_accel=float(limits[LIMIT_COLS["max_accel"]]),
+        max_omega=float(limits[LIMIT_COLS["max_omega"]]),
+        waypoints=Waypoints(points=wps[:, _pair(WAYPOINT_COLS, "x")],
+                            time_left=wps[:, WAYPOINT_COLS["time_left"]],
+                            valid=wps[:, WAYPOINT_COLS["valid"]] > 0.5),
         lidar=o["lidar"],
         lidar_age=float(o["lidar_age"][0]),
         peers=peers,

@@ -22,7 +22,7 @@ from planner import constraints as K
 from planner import costs
 from planner.bezier import PiecewiseBezier
 from planner.config import CostConfig, InitialAcceleration, LimitNorm, WaypointConfig
-from planner.observation import EgoObservation
+from planner.observation import EgoObservation, Waypoints
 from planner.polynomial import TrajectoryBasis
 from planner.regions import RegionRows, Regions
 from planner.targets import Target
@@ -61,7 +61,7 @@ class WaypointTerm(Protocol):
 
     def cost_terms(self, target: Target) -> list[CostTerm]: ...
 
-    def blocks(self, waypoints: np.ndarray) -> list[K.ConstraintBlock]: ...
+    def blocks(self, waypoints: Waypoints) -> list[K.ConstraintBlock]: ...
 
 
 class EqualityWaypoints:
@@ -75,15 +75,16 @@ class EqualityWaypoints:
     def cost_terms(self, target: Target) -> list[CostTerm]:
         return []
 
-    def blocks(self, waypoints: np.ndarray) -> list[K.ConstraintBlock]:
+    def blocks(self, waypoints: Waypoints) -> list[K.ConstraintBlock]:
         Cw = np.zeros((2 * self.k, 2 * self.basis.m))
         lw = np.full(2 * self.k, -np.inf)
         uw = np.full(2 * self.k, np.inf)
-        for i, w in enumerate(waypoints):
-            if w[3] > 0.5 and 0.0 < w[2] <= self.horizon:
-                Cw[2 * i: 2 * i + 2] = self.basis.rows2([w[2]], 0)[0]
-                lw[2 * i: 2 * i + 2] = w[0:2]
-                uw[2 * i: 2 * i + 2] = w[0:2]
+        for i, (xy, t, valid) in enumerate(zip(waypoints.points, waypoints.time_left,
+                                               waypoints.valid)):
+            if valid and 0.0 < t <= self.horizon:
+                Cw[2 * i: 2 * i + 2] = self.basis.rows2([t], 0)[0]
+                lw[2 * i: 2 * i + 2] = xy
+                uw[2 * i: 2 * i + 2] = xy
         return [(Cw, lw, uw)]
 
 
@@ -102,7 +103,7 @@ class SoftWaypoints:
             terms.append((2.0 * self.q * r.T @ r, -2.0 * self.q * r.T @ xy))
         return terms
 
-    def blocks(self, waypoints: np.ndarray) -> list[K.ConstraintBlock]:
+    def blocks(self, waypoints: Waypoints) -> list[K.ConstraintBlock]:
         return []
 
 

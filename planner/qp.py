@@ -220,7 +220,7 @@ class ProxsuiteBackend:
     n = 12, 456 or 930 rows, 6 equalities, 942 of them infeasible):
 
     - ``DenseBackend.PrimalDualLDLT``: Automatic picks PrimalLDLT here (1,500+ iterations warm,
-      DESIGN.md); with the settings below PrimalLDLT was 1.1-2x slower on (b).
+      docs/decisions.md); with the settings below PrimalLDLT was 1.1-2x slower on (b).
     - Every update resets the proximal penalties (``mu_in = 1e-3``, default ``mu_eq``, ``rho``)
       and keeps x, y, z as the warm start. Without the reset 215 of 450 feasible QPs of (a)
       came back PRIMAL_INFEASIBLE and one solve ran 2.7 million inner iterations (70 s); with
@@ -297,7 +297,7 @@ class ProxsuiteBackend:
             out.PROXQP_DUAL_INFEASIBLE: QPStatus.UNBOUNDED,
         }
         self._qp = self._new_qp()
-        self._initialised = False
+        self.warm = False  # the workspace holds a result to start the next solve from
 
     def _new_qp(self):
         dense = self._proxqp.dense
@@ -328,7 +328,7 @@ class ProxsuiteBackend:
         # feasible QPs (~30 % after an infeasible one); a fresh object (12 us to build, plus
         # ~600 us for init's preconditioner) did not. Only failures and reset() pay for it.
         self._qp = self._new_qp()
-        self._initialised = False
+        self.warm = False
 
     def solve(self, H, g, C=None, l=None, u=None, A=None, b=None) -> QPResult:
         """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result.
@@ -344,13 +344,13 @@ class ProxsuiteBackend:
         if self._check.contradictory_rows(l, u):
             return _fail(QPStatus.INFEASIBLE, t0)
         data = (H, g, C, l, u, A, b)
-        warm = self._initialised
-        result = self._attempt(data)
+        warm = self.warm
+        result = self.attempt(data)
         iters = result.iterations
         if result.status is not QPStatus.SOLVED:
             self.reset()  # a failed result is no place to warm-start from
             if warm and (self.retry_cold or result.status is QPStatus.INACCURATE):
-                result = self._attempt(data)
+                result = self.attempt(data)
                 iters += result.iterations
                 if result.status is not QPStatus.SOLVED:
                     self.reset()
@@ -358,16 +358,17 @@ class ProxsuiteBackend:
         result.solve_time_s = time.perf_counter() - t0
         return result
 
-    def _attempt(self, data) -> QPResult:
+    def attempt(self, data) -> QPResult:
+        """One proxsuite solve of prepared `data`, warm when `warm`; no retry."""
         H, g, C, l, u, A, b = data
         qp = self._qp
         Ae, be = (A, b) if self.n_eq else (None, None)
         Ci, li, ui = (C, l, u) if self.n_rows else (None, None, None)
         t0 = time.perf_counter()
         try:
-            if not self._initialised:
+            if not self.warm:
                 qp.init(H, g, Ae, be, Ci, li, ui)
-                self._initialised = True
+                self.warm = True
             else:
                 s = qp.settings
                 # Reset the proximal penalties at every update, keep x, y, z: warm starts

@@ -52,7 +52,8 @@ class RowSelectingSolver:
         for backend in self._backends.values():
             backend.reset()
 
-    def _backend(self, size: int):
+    def backend_for(self, size: int):
+        """The backend for working sets padded to `size` rows (built on first use)."""
         backend = self._backends.get(size)
         if backend is None:
             backend = self._backends[size] = make_backend(self.backend_name, self.n, size)
@@ -73,7 +74,7 @@ class RowSelectingSolver:
             lw = np.full(size, -np.inf)
             uw = np.full(size, np.inf)
             Cw[:k], lw[:k], uw[:k] = C[idx], l[idx], u[idx]
-            res = self._backend(size).solve(H, g, Cw, lw, uw)
+            res = self.backend_for(size).solve(H, g, Cw, lw, uw)
             iterations += res.iterations
             self.last_rounds, self.last_rows = round_, k
             if res.status is not QPStatus.SOLVED or res.x is None:

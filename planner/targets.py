@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from planner.config import DeadlockConfig
-from planner.observation import EgoObservation
+from planner.observation import EgoObservation, Waypoints
 
 
 @dataclass(frozen=True)
@@ -26,25 +26,25 @@ class Target:
     inside: tuple[tuple[np.ndarray, float], ...]
 
 
-def select_target(waypoints: np.ndarray, position: np.ndarray, horizon: float) -> Target:
+def select_target(waypoints: Waypoints, position: np.ndarray, horizon: float) -> Target:
     """The first waypoint stamped beyond the horizon (the goal once all are inside).
 
     An overdue waypoint has not been reached yet (the env counts them in order): it becomes the
     target itself and nothing later is pinned until it is reached.
     """
-    valid = np.flatnonzero(waypoints[:, 3] > 0.5)
+    valid = np.flatnonzero(waypoints.valid)
     if len(valid) == 0:
         return Target(np.asarray(position, dtype=np.float64), True, ())
-    rows = waypoints[valid]
+    points, left = waypoints.points[valid], waypoints.time_left[valid]
     # the observation shows K_w rows; the goal is surely among them when some are invalid
-    goal_visible = len(valid) < len(waypoints)
-    if rows[0, 2] <= 0.0:
-        return Target(rows[0, 0:2].astype(np.float64), goal_visible and len(rows) == 1, ())
-    inside = tuple((w[0:2], float(w[2])) for w in rows if w[2] <= horizon)
-    beyond = rows[rows[:, 2] > horizon]
+    goal_visible = len(valid) < len(waypoints.valid)
+    if left[0] <= 0.0:
+        return Target(points[0].astype(np.float64), goal_visible and len(valid) == 1, ())
+    inside = tuple((xy, float(t)) for xy, t in zip(points, left) if t <= horizon)
+    beyond = np.flatnonzero(left > horizon)
     if len(beyond):
-        return Target(beyond[0, 0:2].astype(np.float64), False, inside)
-    return Target(rows[-1, 0:2].astype(np.float64), goal_visible, inside)
+        return Target(points[beyond[0]].astype(np.float64), False, inside)
+    return Target(points[-1].astype(np.float64), goal_visible, inside)
 
 
 class DeadlockRule(Protocol):

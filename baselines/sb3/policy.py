@@ -61,6 +61,11 @@ class Checkpoint:
     _model: Any = None
 
     @property
+    def sb3_loaded(self) -> bool:
+        """Whether the SB3 model has been loaded (acting from `layers` never loads it)."""
+        return self._model is not None
+
+    @property
     def model(self) -> Any:
         if self._model is None:
             self._model = _sb3_load(self.path, self.config)

@@ -25,7 +25,7 @@ def test_checkpoint_loads_and_acts(robots):
     t0 = time.perf_counter()
     ckpt = load_checkpoint("intersection", robots)
     assert time.perf_counter() - t0 < 10.0
-    assert ckpt.layers is not None and ckpt._model is None  # numpy actor, no SB3 load
+    assert ckpt.layers is not None and not ckpt.sb3_loaded  # numpy actor, no SB3 load
     env = mrenv.parallel_env("intersection", num_robots=robots)
     pols = make_policy_factory("ppo", env)
     assert all(isinstance(p, SB3Policy) for p in pols.values())

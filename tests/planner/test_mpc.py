@@ -62,7 +62,7 @@ def test_recovers_the_inputs_of_a_feasible_reference() -> None:
         u0, res = m.solve(p0, th0, 0.2, 0.5, ref, 0.22, 2.84, 1.0)
         assert res.status is QPStatus.SOLVED
     assert np.allclose(u0, [0.2, 0.5], atol=1e-4)
-    assert np.abs(m.rollout(p0, th0, m._u_nom)[0] - ref).max() < 1e-4
+    assert np.abs(m.rollout(p0, th0, m.u_nominal)[0] - ref).max() < 1e-4
 
 
 def test_limits_hold_for_a_far_reference() -> None:
@@ -70,7 +70,7 @@ def test_limits_hold_for_a_far_reference() -> None:
     ref = np.column_stack((np.linspace(1, 20, m.K), np.linspace(1, 20, m.K)))
     u0, res = m.solve(np.zeros(2), 0.0, 0.05, 0.0, ref, 0.22, 2.84, 1.0)
     assert res.status is QPStatus.SOLVED
-    sol = m._u_nom
+    sol = m.u_nominal
     assert np.all(np.abs(sol[:, 0]) <= 0.22 + 1e-6)
     assert np.all(np.abs(sol[:, 1]) <= 2.84 + 1e-6)
     dv = np.diff(np.concatenate(([0.05], sol[:, 0])))
@@ -86,14 +86,14 @@ def test_backends_agree() -> None:
         for _ in range(3):
             u0, res = m.solve(np.zeros(2), 0.1, 0.1, 0.0, ref, 0.22, 2.84, 1.0)
             assert res.status is QPStatus.SOLVED
-        out.append(m._u_nom)
+        out.append(m.u_nominal)
     assert np.allclose(out[0], out[1], atol=1e-5)
 
 
 def test_nominal_is_the_previous_solution_shifted() -> None:
     m = UnicycleMPC(horizon=1.0, step=0.1)
-    m._u_nom = np.column_stack((np.arange(m.K, dtype=float), np.zeros(m.K)))
-    nom = m._nominal(0.05, 0.0, 0.0)
+    m.u_nominal = np.column_stack((np.arange(m.K, dtype=float), np.zeros(m.K)))
+    nom = m.nominal(0.05, 0.0, 0.0)
     assert np.allclose(nom[:-1, 0], np.arange(m.K - 1) + 0.5)
     assert nom[-1, 0] == m.K - 1  # held at its end
 

@@ -228,24 +228,24 @@ def test_warm_inaccurate_is_retried_cold_and_infeasible_is_not():
     be = ProxsuiteBackend(H.shape[0], C.shape[0], A.shape[0])
     first = be.solve(H, g, C, l, u, A, b)
     assert first.status is QPStatus.SOLVED
-    real, warm_flags = be._attempt, []
+    real, warm_flags = be.attempt, []
 
     def flaky(data, fake=QPStatus.INACCURATE):
-        warm_flags.append(be._initialised)
+        warm_flags.append(be.warm)
         res = real(data)
         if len(warm_flags) == 1:
             res.status = fake
         return res
 
-    be._attempt = flaky
+    be.attempt = flaky
     res = be.solve(H, g, C, l, u, A, b)
     assert warm_flags == [True, False]  # warm, then on a fresh workspace
     assert res.status is QPStatus.SOLVED
     np.testing.assert_allclose(res.x, first.x, atol=1e-6)
-    be._attempt = real
+    be.attempt = real
     be.solve(H, g, C, l, u, A, b)  # warm again
     warm_flags.clear()
-    be._attempt = lambda data: flaky(data, QPStatus.INFEASIBLE)
+    be.attempt = lambda data: flaky(data, QPStatus.INFEASIBLE)
     assert be.solve(H, g, C, l, u, A, b).status is QPStatus.INFEASIBLE
     assert warm_flags == [True]
 
@@ -363,7 +363,7 @@ class PlannerShaped:
 
 
 def test_planner_shaped_receding_horizon_backends_agree():
-    """40 warm-started steps; proxsuite once failed about half of these (DESIGN.md, qp.py)."""
+    """40 warm-started steps; proxsuite once failed about half (docs/decisions.md, qp.py)."""
     sim = PlannerShaped()
     H, g, C, l, u, A, b = sim.problem()
     prox = ProxsuiteBackend(16, C.shape[0], 12)

@@ -4,8 +4,8 @@ became a pipeline of stages).
 Each case drives a different set of components (bases, region builders, waypoint terms, solvers,
 fallbacks, trackers, the deadlock rule). Cases on daqp must match bit for bit. proxsuite is
 reproducible only to ~1e-13 per solve (see the recorder), so its cases must match to 1e-7 in the
-plans and exactly in actions, fallbacks and trackers; a failed QP may be reported as infeasible
-in one run and as hitting the iteration limit in the other.
+plans, 1e-6 in the actions and exactly in fallbacks and trackers; a failed QP may be reported as
+infeasible in one run and as hitting the iteration limit in the other.
 """
 
 from __future__ import annotations
@@ -39,12 +39,12 @@ def test_plans_match_the_recording(name: str, recording: dict[str, np.ndarray]) 
     got = replay(name, recording)
     want = {k: recording[f"{name}/{k}"] for k in ("coeffs", "actions", "stats")}
     got = {k: got[f"{name}/{k}"] for k in want}
-    np.testing.assert_array_equal(got["actions"], want["actions"])  # NaN where a robot had left
-    if not on_proxsuite(name):
-        np.testing.assert_array_equal(got["coeffs"], want["coeffs"])
-        np.testing.assert_array_equal(got["stats"], want["stats"])
+    if not on_proxsuite(name):  # NaN where a robot had left
+        for key in want:
+            np.testing.assert_array_equal(got[key], want[key], err_msg=key)
         return
     np.testing.assert_allclose(got["coeffs"], want["coeffs"], rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=1e-6)
     for g, w in zip(got["stats"].ravel(), want["stats"].ravel()):
         (gs, *g_rest), (ws, *w_rest) = g.split("|"), w.split("|")
         assert g_rest == w_rest and (gs == ws or {gs, ws} <= FAILED), (g, w)

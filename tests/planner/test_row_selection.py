@@ -72,7 +72,7 @@ def test_infeasible_working_set_reports_infeasible(backend: str) -> None:
 def test_a_failed_working_set_falls_back_to_every_row(monkeypatch: pytest.MonkeyPatch) -> None:
     H, g, C, l, u = many_rows_qp(4)
     sel = RowSelectingSolver("daqp", 6, len(l), bucket=16)
-    small = sel._backend(16)
+    small = sel.backend_for(16)
     monkeypatch.setattr(small, "solve", lambda *a, **k: infeasible())  # a false claim
     keep = np.zeros(len(l), dtype=bool)
     keep[:5] = True
