@@ -131,17 +131,17 @@ def main() -> None:
             print(f"| {preset} ({cfg.solver.backend}) | {n} | {r['rtf']:.2f} | "
                   f"{r['ms_per_step']:.1f} | "
                   f"{r['plan_ms']:.2f} | {r['mean_active']:.1f} |", flush=True)
-            rtf_rows.append([preset, n, f"{r['rtf']:.2f}", f"{r['ms_per_step']:.1f}",
-                             f"{r['plan_ms']:.2f}", f"{r['mean_active']:.1f}"])
+            rtf_rows.append([f"{preset} ({cfg.solver.backend})", n, f"{r['rtf']:.2f}",
+                             f"{r['ms_per_step']:.1f}", f"{r['plan_ms']:.2f}",
+                             f"{r['mean_active']:.1f}"])
     save_results(args, "planner_timing", [
         (f"Time per replanning (ms), circle_swap, {args.steps} steps x {args.repeats} "
          "repeat(s), link max_peers 15",
          ["preset", "backend", "neighbours", "total median", "total p95", "solve median",
           "solve p95", "fallback %"], timing_rows),
-        (f"Closed-loop real-time factor, intersection, 25 Hz, {args.rtf_steps} steps, one core "
-         "(each preset with its own backend)",
-         ["preset", "robots", "RTF (sim s / wall s)", "ms per env step", "planner ms per robot",
-          "mean robots active"], rtf_rows)],
+        (f"Closed-loop real-time factor, intersection, 25 Hz, {args.rtf_steps} steps, one core",
+         ["preset (backend)", "robots", "RTF (sim s / wall s)", "ms per env step",
+          "planner ms per robot", "mean robots active"], rtf_rows)],
         notes="Single-threaded BLAS. Timings depend on the machine and its load: compare "
               "within one run.",
         align=[["l", "l"] + ["r"] * 6, ["l"] + ["r"] * 5])
