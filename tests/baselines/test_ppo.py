@@ -7,6 +7,7 @@ import pytest
 import yaml
 
 from baselines.sb3 import train as train_mod
+from baselines.sb3.policy import checkpoint_path
 
 
 @pytest.mark.slow
@@ -46,10 +47,12 @@ def test_train_script_writes_checkpoint_config_and_curve(tmp_path):
     assert (tmp_path / "b" / "model.zip").exists()
 
 
-def test_hyperparams_yaml_has_the_committed_settings():
+def test_committed_checkpoints_were_trained_with_the_committed_hyperparameters():
+    """Each checkpoint's config.yml records the settings it was trained with: they must be the
+    ones hyperparams.yml gives today (else the checkpoint is stale and must be retrained)."""
     for n in (4, 8):
-        hp = train_mod.load_hyperparams("intersection", n)
-        assert hp["algo"] == "ppo" and hp["env"]["collision_terminates"] is True
-        assert hp["ppo"]["policy_kwargs"]["net_arch"]["pi"] == [64, 64]
-    with pytest.raises(KeyError):
+        recorded = yaml.safe_load(checkpoint_path("intersection", n).parent.joinpath(
+            "config.yml").read_text())["hyperparams"]
+        assert train_mod.load_hyperparams("intersection", n) == recorded
+    with pytest.raises(KeyError, match="nowhere"):
         train_mod.load_hyperparams("nowhere", 4)

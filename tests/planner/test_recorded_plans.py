@@ -3,9 +3,10 @@ became a pipeline of stages).
 
 Each case drives a different set of components (bases, region builders, waypoint terms, solvers,
 fallbacks, trackers, the deadlock rule). Cases on daqp must match bit for bit. proxsuite is
-reproducible only to ~1e-13 per solve (see the recorder), so its cases must match to 1e-7 in the
-plans, 1e-6 in the actions and exactly in fallbacks and trackers; a failed QP may be reported as
-infeasible in one run and as hitting the iteration limit in the other.
+reproducible only to its tolerance (see the recorder; measured up to 6e-7 between processes), so
+its cases must match to 1e-5 in plans and actions and exactly in fallbacks and trackers; a failed
+QP may be reported as infeasible in one run and as hitting the iteration limit in the other.
+`paper_holonomic_daqp` walks the whole fallback ladder bit for bit.
 """
 
 from __future__ import annotations
@@ -43,8 +44,8 @@ def test_plans_match_the_recording(name: str, recording: dict[str, np.ndarray]) 
         for key in want:
             np.testing.assert_array_equal(got[key], want[key], err_msg=key)
         return
-    np.testing.assert_allclose(got["coeffs"], want["coeffs"], rtol=1e-7, atol=1e-7)
-    np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got["coeffs"], want["coeffs"], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=1e-5)
     for g, w in zip(got["stats"].ravel(), want["stats"].ravel()):
         (gs, *g_rest), (ws, *w_rest) = g.split("|"), w.split("|")
         assert g_rest == w_rest and (gs == ws or {gs, ws} <= FAILED), (g, w)
@@ -56,3 +57,6 @@ def test_recording_exercises_the_components(recording: dict[str, np.ndarray]) ->
     assert {"none", "previous", "relaxed", "brake"} <= {p[1] for p in parts}
     assert {"pd", "mpc", "offset", "brake"} <= {p[2] for p in parts}
     assert {False, True} == {on_proxsuite(n) for n in CASES}
+    daqp = [recording[f"{n}/stats"].ravel() for n in CASES if not on_proxsuite(n)]
+    assert {"none", "previous", "relaxed", "brake"} <= {s.split("|")[1] for s in
+                                                          np.concatenate(daqp) if s}

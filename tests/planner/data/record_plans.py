@@ -5,9 +5,10 @@ robot, the observation the planner saw and what it returned (plan coefficients, 
 The test replays the observations into fresh planners and asserts the same plans. Re-record only
 when a change is meant to alter the plans, and say so in the commit.
 
-Runs on daqp are bitwise reproducible. proxsuite's are not, to ~1e-13 per solve: the same QP
-solved by two solver objects can differ in the last bits (its vectorised sums depend on where its
-buffers lie in memory), and warm starts carry that on; the test allows for it.
+Runs on daqp are bitwise reproducible. proxsuite's are not: the same QP solved by two solver
+objects can differ in the last bits (its vectorised sums depend on where its buffers lie in
+memory; measured 2e-13), which can move an iterate that stops at the solver's tolerance by up to
+~1e-6, and warm starts carry that on; the test allows for it.
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ STEPS = 80
 # name -> (planner config, env kwargs, seed); each one exercises a different set of components
 CASES = {
     "paper_holonomic": (lambda: PlannerConfig.paper(), {"num_robots": 4}, 3),
+    "paper_holonomic_daqp": (lambda: PlannerConfig.paper().replace(solver={"backend": "daqp"}),
+                             {"num_robots": 4}, 3),
     "best_holonomic": (lambda: PlannerConfig.best(), {"num_robots": 6}, 1),
     "best_bezier_supporting": (
         lambda: PlannerConfig.best().replace(trajectory={"basis": "bezier"},
