@@ -1,6 +1,12 @@
 """Scenario registry: each scenario builds geometry and samples tasks, nothing else."""
 
-from mrenv.scenarios import circle_swap, doorway, intersection, obstacle_field  # noqa: F401
+from mrenv.scenarios import (  # noqa: F401
+    circle_swap,
+    doorway,
+    forest_swap,
+    intersection,
+    obstacle_field,
+)
 from mrenv.scenarios.base import (
     Scenario,
     ScenarioSpec,
