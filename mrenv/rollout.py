@@ -3,20 +3,60 @@
 A policy is any object with `reset(seed)` and `act(observation) -> action`; it sees only its own
 robot's observation. `rollout` drives one episode with one policy per agent and returns an
 `EpisodeResult` whose metrics every comparison in this project uses.
+
+Punctuality (the waypoints' timestamps are the task): a waypoint is *on time* when it is reached
+no later than its stamp + `ON_TIME_TOLERANCE` (early counts as on time; never reached counts as
+not on time); `punctuality` turns a lateness array into the rate and the lateness statistics.
 """
 
 from __future__ import annotations
 
+import math
 import pickle
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mrenv.team import base_env
+
+ON_TIME_TOLERANCE = 0.5
+"""Default slack (s): a waypoint reached no later than its stamp + this counts as on time."""
+
+_ON_TIME_EPS = 1e-9  # env time is rounded to 1e-12 s: keep float noise off the boundary
+
+
+def punctuality(lateness: ArrayLike,
+                on_time_tolerance: float = ON_TIME_TOLERANCE) -> dict[str, float]:
+    """Punctuality of a set of waypoints from their lateness (arrival - stamp, s; nan = never
+    reached), e.g. `arrival - stamp` of one robot's whole route or of a whole team.
+
+    Returns
+    - `on_time_rate`: fraction of *all* the waypoints reached no later than
+      stamp + `on_time_tolerance` (early is on time; a waypoint never reached is not on time);
+    - `mean_abs_lateness` (s): mean of |arrival - stamp| over the reached waypoints, so arriving
+      early counts as much as arriving late by the same amount (early is off the schedule too);
+    - `mean_lateness` (s): mean signed lateness over the reached waypoints (negative: early);
+    - `p95_lateness` (s): 95th percentile (numpy's linear interpolation) of the signed lateness
+      over the reached waypoints.
+
+    Rates are nan for an empty input, the lateness statistics nan when nothing was reached. The
+    comparison with the tolerance allows 1e-9 s of float noise (env time is rounded to 1e-12 s).
+    """
+    late = np.asarray(lateness, dtype=float).ravel()
+    reached = late[np.isfinite(late)]
+    nan = float("nan")
+    on_time = reached <= on_time_tolerance + _ON_TIME_EPS
+    return {
+        "on_time_rate": float(on_time.sum() / late.size) if late.size else nan,
+        "mean_abs_lateness": float(np.mean(np.abs(reached))) if reached.size else nan,
+        "mean_lateness": float(np.mean(reached)) if reached.size else nan,
+        "p95_lateness": float(np.percentile(reached, 95)) if reached.size else nan,
+    }
 
 
 @runtime_checkable
@@ -43,7 +83,14 @@ class RandomPolicy:
 
 @dataclass
 class RobotMetrics:
-    """Outcome of one robot in one episode (times in s, lengths in m)."""
+    """Outcome of one robot in one episode (times in s, lengths in m).
+
+    `lateness` holds arrival - stamp for each waypoint of the robot's route, goal included (nan
+    where not reached). `on_time_rate`, `mean_abs_lateness` and `mean_lateness` are
+    `punctuality(lateness, on_time_tolerance)` with the tolerance `rollout` was given (see
+    `punctuality`; `punctuality_at` recomputes them at another tolerance). A recording pickled
+    before these fields existed gets them from `lateness` at `ON_TIME_TOLERANCE` when loaded.
+    """
 
     agent: str
     success: bool
@@ -58,11 +105,33 @@ class RobotMetrics:
     straight_line: float
     rms_jerk: float
     timeout: bool
+    on_time_rate: float = float("nan")
+    mean_abs_lateness: float = float("nan")
+    mean_lateness: float = float("nan")
+
+    PUNCTUALITY_FIELDS: ClassVar[tuple[str, ...]] = (
+        "on_time_rate", "mean_abs_lateness", "mean_lateness")
+
+    def punctuality_at(self, on_time_tolerance: float = ON_TIME_TOLERANCE) -> dict[str, float]:
+        """`punctuality` of this robot's route (its p95 too, though a route has few waypoints)."""
+        return punctuality(self.lateness, on_time_tolerance)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Unpickle; fill the punctuality fields of an older recording from `lateness`."""
+        self.__dict__.update(state)
+        if any(k not in state for k in self.PUNCTUALITY_FIELDS):
+            p = self.punctuality_at(ON_TIME_TOLERANCE)
+            for k in self.PUNCTUALITY_FIELDS:
+                self.__dict__.setdefault(k, p[k])
 
 
 @dataclass
 class EpisodeResult:
-    """Per-robot metrics, episode aggregates and, when recorded, the frames of the episode."""
+    """Per-robot metrics, episode aggregates and, when recorded, the frames of the episode.
+
+    `on_time_tolerance` (s) is the slack `rollout` scored the robots' punctuality with, and the
+    default of `summary`.
+    """
 
     scenario: str
     seed: int | None
@@ -73,6 +142,7 @@ class EpisodeResult:
     decision_time_s: float
     wall_time_s: float
     frames: list[Any] = field(default_factory=list, repr=False)
+    on_time_tolerance: float = ON_TIME_TOLERANCE
 
     @property
     def success_rate(self) -> float:
@@ -91,9 +161,19 @@ class EpisodeResult:
     def min_separation(self) -> float:
         return float(min(r.min_separation for r in self.robots))
 
-    def summary(self) -> dict[str, float]:
-        """Scalar aggregates of the episode (what comparisons tabulate)."""
-        late = [x for r in self.robots for x in r.lateness if np.isfinite(x)]
+    def summary(self, on_time_tolerance: float | None = None) -> dict[str, float]:
+        """Scalar aggregates of the episode (what comparisons tabulate).
+
+        Punctuality pools every waypoint of every robot (each robot's whole route, goal
+        included; see `punctuality`): `on_time_rate` is the fraction of all of them reached no
+        later than stamp + `on_time_tolerance` (default: the result's own, `ON_TIME_TOLERANCE`
+        unless `rollout` was given another; never reached = not on time); `mean_abs_lateness`
+        (s) the mean |arrival - stamp| over the reached ones (early counts as |early|);
+        `mean_lateness` and `p95_lateness` (s) the mean and 95th percentile of the signed
+        lateness over the reached ones (negative: early).
+        """
+        tol = self.on_time_tolerance if on_time_tolerance is None else on_time_tolerance
+        punct = punctuality([x for r in self.robots for x in r.lateness], tol)
         ratio = [r.path_length / r.straight_line for r in self.robots
                  if r.arrived and r.straight_line > 1e-6]
         return {
@@ -101,8 +181,10 @@ class EpisodeResult:
             "robot_collisions": float(self.robot_collisions),
             "static_collisions": float(self.static_collisions),
             "timeout_rate": float(np.mean([r.timeout for r in self.robots])),
-            "mean_lateness": float(np.mean(late)) if late else float("nan"),
-            "p95_lateness": float(np.percentile(late, 95)) if late else float("nan"),
+            "on_time_rate": punct["on_time_rate"],
+            "mean_abs_lateness": punct["mean_abs_lateness"],
+            "mean_lateness": punct["mean_lateness"],
+            "p95_lateness": punct["p95_lateness"],
             "path_ratio": float(np.mean(ratio)) if ratio else float("nan"),
             "rms_jerk": float(np.mean([r.rms_jerk for r in self.robots])),
             "min_separation": self.min_separation,
@@ -111,6 +193,7 @@ class EpisodeResult:
         }
 
     def to_dict(self) -> dict[str, Any]:
+        """Everything but the frames as plain data, with `summary()` under "summary"."""
         d = asdict(self)
         d.pop("frames")
         d["summary"] = self.summary()
@@ -145,6 +228,7 @@ def rollout(
     seed: int | None = None,
     record: bool = False,
     max_steps: int | None = None,
+    on_time_tolerance: float = ON_TIME_TOLERANCE,
 ) -> EpisodeResult:
     """Run one episode of `env` (a `MultiRobotEnv`, or a PettingZoo parallel wrapper of one) and
     measure it.
@@ -154,8 +238,11 @@ def rollout(
     `policies` is a dict agent -> Policy, a single Policy shared by every robot (stateless ones
     only), or a factory agent -> Policy. Each policy is reset with `seed + robot index`. A policy
     that has `overlay()` gets it drawn when the env renders. `record=True` keeps a snapshot of
-    every step in `result.frames` for re-rendering.
+    every step in `result.frames` for re-rendering. `on_time_tolerance` (s) is the slack after a
+    waypoint's stamp within which reaching it counts as on time (see `punctuality`).
     """
+    if math.isnan(on_time_tolerance):
+        raise ValueError("rollout: on_time_tolerance is nan; allowed: a number of seconds")
     from mrenv.render import snapshot
 
     base = base_env(env)
@@ -221,6 +308,7 @@ def rollout(
         arrived = bool(arrived_all[i])
         collisions = int(team.robot_contacts[i] + team.static_contacts[i])
         lateness = [float(x) for x in team.route_lateness(i)]
+        punct = punctuality(lateness, on_time_tolerance)
         steps_i = act[:, i]
         if steps_i.sum() >= 3:
             jerk = np.diff(acc[steps_i, i], axis=0) / base.config.dt
@@ -242,11 +330,12 @@ def rollout(
             straight_line=float(np.sum(np.hypot(*np.diff(pts, axis=0).T))),
             rms_jerk=rms_jerk,
             timeout=not arrived and team.outcomes[i] in ("timeout", "running"),
+            **{k: punct[k] for k in RobotMetrics.PUNCTUALITY_FIELDS},
         ))
     return EpisodeResult(
         scenario=base.scenario_name, seed=seed, num_robots=n, steps=steps, duration=team.time,
         robots=robots, decision_time_s=decide / max(decisions, 1), wall_time_s=wall,
-        frames=frames,
+        frames=frames, on_time_tolerance=float(on_time_tolerance),
     )
 
 
