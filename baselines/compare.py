@@ -5,9 +5,14 @@
 
 Each episode runs in a worker process (or a Ray task with `--backend ray`), is scored by
 `mrenv.rollout`, and the per-episode summaries are aggregated per (policy, scenario, robots).
-Writes `results.csv` (one row per episode), `summary.json`, `table.md`, plots (success and
-collisions vs robot count, one episode's trajectories per policy) and a GIF per policy to
-`--out`, and prints the markdown table.
+Writes `results.csv` (one row per episode), `summary.json`, `table.md`, plots (success,
+collisions and on-time rate vs robot count, one episode's trajectories per policy) and a GIF per
+policy to `--out`, and prints the markdown table.
+
+Punctuality: `on_time_rate` is the fraction of all waypoints (every robot's whole route, goal
+included) reached no later than stamp + `--on-time-tolerance` (default
+`mrenv.rollout.ON_TIME_TOLERANCE`, 0.5 s; never reached: not on time); `mean_abs_lateness` is the
+mean |arrival - stamp| over the reached waypoints (early counts as |early|).
 """
 
 from __future__ import annotations
@@ -27,11 +32,16 @@ from typing import Any
 import numpy as np
 
 from baselines import POLICY_NAMES
+from mrenv.rollout import ON_TIME_TOLERANCE
 
 METRICS = (
-    "success_rate", "robot_collisions", "static_collisions", "timeout_rate", "mean_lateness",
-    "p95_lateness", "path_ratio", "rms_jerk", "min_separation", "decision_time_ms",
+    "success_rate", "robot_collisions", "static_collisions", "timeout_rate", "on_time_rate",
+    "mean_abs_lateness", "mean_lateness", "p95_lateness", "path_ratio", "rms_jerk",
+    "min_separation", "decision_time_ms",
 )
+"""The per-episode summary keys (`EpisodeResult.summary`) that `aggregate` averages per cell."""
+PERCENT = ("success_rate", "timeout_rate", "on_time_rate")
+"""Rates the table shows in per cent."""
 LABELS = {
     "qp": "QP planner (best)", "qp_paper": "QP planner (paper)", "ppo": "PPO (SB3)",
     "orca": "ORCA (RVO2)", "goal_seeking": "goal seeking", "random": "random",
@@ -48,6 +58,7 @@ class Job:
     seed: int
     env_options: dict[str, Any] = field(default_factory=dict)
     record: bool = False
+    on_time_tolerance: float = ON_TIME_TOLERANCE
 
 
 QP_PRESETS = {"qp": "best", "qp_paper": "paper"}  # policy name -> PlannerConfig preset
@@ -69,7 +80,8 @@ def run_job(job: Job) -> dict[str, Any]:
     import mrenv
 
     env = mrenv.parallel_env(job.scenario, num_robots=job.robots, **job.env_options)
-    result = mrenv.rollout(env, _policies(job.policy, env), seed=job.seed, record=job.record)
+    result = mrenv.rollout(env, _policies(job.policy, env), seed=job.seed, record=job.record,
+                           on_time_tolerance=job.on_time_tolerance)
     row: dict[str, Any] = {"policy": job.policy, "scenario": job.scenario,
                            "robots": job.robots, "seed": job.seed}
     row.update(result.summary())
@@ -120,7 +132,10 @@ def run_jobs(jobs: Sequence[Job], workers: int = 2, backend: str = "process",
 
 
 def aggregate(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean of every metric per (policy, scenario, robots); p95 lateness pooled over episodes."""
+    """Per (policy, scenario, robots): the mean over episodes of every metric (nan episodes left
+    out; rates such as `on_time_rate` weigh each episode equally), except `min_separation` (the
+    smallest) and `p95_lateness` (the largest episode p95, a conservative stand-in for the
+    pooled p95)."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["policy"], r["scenario"], r["robots"]), []).append(r)
@@ -140,14 +155,21 @@ def aggregate(rows: Iterable[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+TABLE_COLUMNS = (
+    ("policy", "policy"), ("scenario", "scenario"), ("robots", "N"), ("episodes", "eps"),
+    ("success_rate", "success"), ("robot_collision_rate", "robot coll./robot"),
+    ("static_collision_rate", "static coll./robot"), ("timeout_rate", "timeout"),
+    ("on_time_rate", "on time"), ("mean_abs_lateness", "abs. lateness mean s"),
+    ("mean_lateness", "lateness mean s"), ("p95_lateness", "lateness p95 s"),
+    ("path_ratio", "path / straight"), ("rms_jerk", "RMS jerk"), ("min_separation", "min gap m"),
+    ("decision_time_ms", "ms/decision"),
+)
+"""(summary key, header) of each column of `markdown_table`."""
+
+
 def markdown_table(summary: Sequence[dict[str, Any]]) -> str:
-    cols = [("policy", "policy"), ("scenario", "scenario"), ("robots", "N"),
-            ("episodes", "eps"), ("success_rate", "success"),
-            ("robot_collision_rate", "robot coll./robot"),
-            ("static_collision_rate", "static coll./robot"), ("timeout_rate", "timeout"),
-            ("mean_lateness", "lateness mean s"), ("p95_lateness", "lateness p95 s"),
-            ("path_ratio", "path / straight"), ("rms_jerk", "RMS jerk"),
-            ("min_separation", "min gap m"), ("decision_time_ms", "ms/decision")]
+    """One row per aggregated cell; rates in per cent, '-' where a value is nan."""
+    cols = TABLE_COLUMNS
     lines = ["| " + " | ".join(h for _, h in cols) + " |",
              "|" + "|".join("---" for _ in cols) + "|"]
     for s in summary:
@@ -158,7 +180,7 @@ def markdown_table(summary: Sequence[dict[str, Any]]) -> str:
                 cells.append(LABELS.get(v, v))
             elif isinstance(v, float):
                 cells.append("-" if not math.isfinite(v) else
-                             f"{100 * v:.0f} %" if key in ("success_rate", "timeout_rate")
+                             f"{100 * v:.0f} %" if key in PERCENT
                              else f"{v:.2f}")
             else:
                 cells.append(str(v))
@@ -166,14 +188,25 @@ def markdown_table(summary: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def plot_summary(summary: Sequence[dict[str, Any]], path: Path) -> Path:
-    """Success rate and collisions per robot vs robot count, one line per policy."""
+SUMMARY_PANELS = (
+    ("success_rate", 100.0, "success rate (%)"),
+    ("robot_collision_rate", 1.0, "robot-robot contacts per robot"),
+    ("static_collision_rate", 1.0, "robot-static contacts per robot"),
+    ("on_time_rate", 100.0, "waypoints on time (%)"),
+)
+"""(summary key, scale, title) of each panel of `summary_figure`, left to right."""
+
+
+def summary_figure(summary: Sequence[dict[str, Any]]) -> Any:
+    """The matplotlib Figure of `plot_summary`: one panel per `SUMMARY_PANELS` entry (success
+    rate, contacts per robot, on-time rate of the waypoints) vs robot count, one line per
+    policy (and scenario, when there are several). The caller closes it."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, len(SUMMARY_PANELS), figsize=(4.3 * len(SUMMARY_PANELS), 3.8))
     for scen in sorted({s["scenario"] for s in summary}):
         for pol in dict.fromkeys(s["policy"] for s in summary):
             pts = sorted((s["robots"], s) for s in summary
@@ -183,17 +216,24 @@ def plot_summary(summary: Sequence[dict[str, Any]], path: Path) -> Path:
             x = [n for n, _ in pts]
             label = LABELS.get(pol, pol) + ("" if len({s["scenario"] for s in summary}) == 1
                                              else f" / {scen}")
-            axes[0].plot(x, [100 * s["success_rate"] for _, s in pts], "o-", label=label)
-            axes[1].plot(x, [s["robot_collision_rate"] for _, s in pts], "o-", label=label)
-            axes[2].plot(x, [s["static_collision_rate"] for _, s in pts], "o-", label=label)
-    for ax, title in zip(axes, ("success rate (%)", "robot-robot contacts per robot",
-                                "robot-static contacts per robot")):
+            for ax, (key, scale, _) in zip(axes, SUMMARY_PANELS):
+                ax.plot(x, [scale * s[key] for _, s in pts], "o-", label=label)
+    for ax, (_, scale, title) in zip(axes, SUMMARY_PANELS):
         ax.set_title(title)
         ax.set_xlabel("robots")
         ax.grid(alpha=0.3)
-    axes[0].set_ylim(-5, 105)
+        if scale == 100.0:
+            ax.set_ylim(-5, 105)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
+    return fig
+
+
+def plot_summary(summary: Sequence[dict[str, Any]], path: Path) -> Path:
+    """Write `summary_figure(summary)` (success, contacts, on-time rate vs robot count) to path."""
+    import matplotlib.pyplot as plt
+
+    fig = summary_figure(summary)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -246,8 +286,12 @@ def write_gif(row: dict[str, Any], path: Path, every: int = 3) -> Path:
 def compare(policies: Sequence[str], scenarios: Sequence[str], robots: Sequence[int],
             seeds: int, out: Path, workers: int = 2, backend: str = "process",
             env_options: dict[str, Any] | None = None, gifs: bool = True,
-            plots: bool = True, progress: bool = True) -> list[dict[str, Any]]:
-    """Run the sweep, write every output file, return the aggregated summary rows."""
+            plots: bool = True, progress: bool = True,
+            on_time_tolerance: float = ON_TIME_TOLERANCE) -> list[dict[str, Any]]:
+    """Run the sweep, write every output file, return the aggregated summary rows.
+
+    `on_time_tolerance` (s) is the slack after a waypoint's stamp within which reaching it counts
+    as on time (recorded in summary.json's meta)."""
     allowed = (*POLICY_NAMES, "qp_paper")
     bad = [p for p in policies if p not in allowed]
     if bad:
@@ -255,7 +299,7 @@ def compare(policies: Sequence[str], scenarios: Sequence[str], robots: Sequence[
     env_options = dict(env_options or {})
     rec_n = max(robots)
     jobs = [Job(p, s, n, seed, env_options, record=(gifs or plots) and seed == 0 and n == rec_n
-                and s == scenarios[0])
+                and s == scenarios[0], on_time_tolerance=on_time_tolerance)
             for p in policies for s in scenarios for n in robots for seed in range(seeds)]
     t0 = time.perf_counter()
     rows = run_jobs(jobs, workers=workers, backend=backend, progress=progress)
@@ -269,7 +313,7 @@ def compare(policies: Sequence[str], scenarios: Sequence[str], robots: Sequence[
     summary = aggregate(flat)
     meta = {"policies": list(policies), "scenarios": list(scenarios), "robots": list(robots),
             "seeds": seeds, "env_options": env_options, "backend": backend,
-            "wall_time_s": time.perf_counter() - t0}
+            "on_time_tolerance": on_time_tolerance, "wall_time_s": time.perf_counter() - t0}
     (out / "summary.json").write_text(json.dumps({"meta": meta, "summary": summary}, indent=2))
     table = markdown_table(summary)
     (out / "table.md").write_text(table + "\n")
@@ -295,6 +339,7 @@ class CompareArgs:
     max_cycles: int
     no_gifs: bool
     no_plots: bool
+    on_time_tolerance: float = ON_TIME_TOLERANCE
 
 
 def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
@@ -314,6 +359,9 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
                     help="episode limit in control steps (60 s at 25 Hz)")
     ap.add_argument("--no-gifs", action="store_true")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--on-time-tolerance", type=float, default=ON_TIME_TOLERANCE,
+                    help="slack (s) after a waypoint's stamp within which reaching it counts as "
+                         "on time")
     return CompareArgs(**vars(ap.parse_args(argv)))
 
 
@@ -322,7 +370,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     summary = compare(args.policies, args.scenarios, args.robots, args.seeds, Path(args.out),
                       workers=args.workers, backend=args.backend,
                       env_options={"max_cycles": args.max_cycles}, gifs=not args.no_gifs,
-                      plots=not args.no_plots)
+                      plots=not args.no_plots, on_time_tolerance=args.on_time_tolerance)
     print(markdown_table(summary))
     print(f"\nwrote {args.out}/: results.csv, summary.json, table.md"
           + ("" if args.no_plots else ", success_collisions.png, trajectories.png")
