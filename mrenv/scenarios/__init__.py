@@ -5,6 +5,7 @@ from mrenv.scenarios import (  # noqa: F401
     doorway,
     forest_swap,
     intersection,
+    maze,
     obstacle_field,
 )
 from mrenv.scenarios.base import (
