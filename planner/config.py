@@ -24,7 +24,9 @@ Basis = Literal["polynomial", "bezier"]
 InitialAcceleration = Literal["measured", "plan", "free"]
 LimitNorm = Literal["box", "octagon"]
 WaypointMode = Literal["equality", "soft"]
+WaypointTarget = Literal["beyond_horizon", "timed_path"]
 RegionMode = Literal["supporting", "buffered"]
+ObstacleNormals = Literal["position", "path"]
 Prediction = Literal["constant_acceleration", "constant_velocity", "paper"]
 Backend = Literal["proxsuite", "daqp"]
 DeadlockRule = Literal["none", "right_hand"]
@@ -117,15 +119,28 @@ class CostConfig:
 
 @dataclass(frozen=True)
 class WaypointConfig:
-    """Waypoints stamped inside the horizon: pinned as equalities (eq. 19, `mode='equality'`)
-    or pulled toward with weight `q_waypoint` (`mode='soft'`)."""
+    """How the time-stamped waypoints drive the plan.
+
+    `target='beyond_horizon'` (the paper's reading): the terminal target is the first waypoint
+    stamped beyond the horizon; an overdue waypoint becomes the target itself. 'timed_path'
+    (ours): the waypoints get arrival times no earlier than their stamps and no earlier than
+    reachable at `catch_up` times the top speed along the path from the robot, and the target
+    is where that timed path is at the horizon's end (so a late robot hurries and an early one
+    holds its schedule). Waypoints timed inside the horizon are pinned as equalities (eq. 19,
+    `mode='equality'`) or pulled toward with weight `q_waypoint` (`mode='soft'`)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0
+    target: WaypointTarget = "timed_path"
+    catch_up: float = 0.8
+    lead: float = 2.0
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, non_negative=("q_waypoint",))
+        _check_numbers(self, positive=("catch_up",), non_negative=("q_waypoint",))
+        check_non_negative("WaypointConfig", "lead", self.lead, finite=False)
+        check(self.catch_up <= 1.0, "WaypointConfig", "catch_up", self.catch_up,
+              "a fraction of the top speed in (0, 1]")
 
 
 @dataclass(frozen=True)
@@ -134,13 +149,16 @@ class RegionConfig:
     hyperplanes between the ego's reference and each predicted peer (`prediction`, eq. 2).
     'buffered': reciprocal buffered Voronoi cells from both robots' positions now, the same
     polytope at every sample. Sizes grow by `safety_margin`; `obstacle_hyperplanes` adds one
-    face per lidar circle; `reach` bounds the region with a box."""
+    face per lidar circle, its normal toward the circle from the robot's position
+    (`obstacle_normals='position'`) or from the nearest point of its previous plan ('path':
+    planes along a wall instead of across the way); `reach` bounds the region with a box."""
 
     mode: RegionMode = "buffered"
     prediction: Prediction = "constant_acceleration"
     reach: float = 8.0
     safety_margin: float = 0.05
     obstacle_hyperplanes: bool = True
+    obstacle_normals: ObstacleNormals = "path"
 
     def __post_init__(self) -> None:
         _check_choices(self)
@@ -248,8 +266,9 @@ SECTIONS: dict[str, type] = {
 # The paper's method and numbers, as section changes from the defaults (which are `best`).
 _PAPER: dict[str, dict[str, Any]] = {
     "trajectory": {"initial_acceleration": "measured", "limit_norm": "box"},
-    "waypoints": {"mode": "equality"},
-    "regions": {"mode": "supporting", "obstacle_hyperplanes": False},
+    "waypoints": {"mode": "equality", "target": "beyond_horizon"},
+    "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
+                "obstacle_normals": "position"},
     "perception": {"split_jump": 1e9, "max_cluster_length": 0.0},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},

@@ -39,7 +39,7 @@ from planner.problem import (
 )
 from planner.regions import make_regions
 from planner.solve import FALLBACKS, FallbackLadder, Solution, make_solver
-from planner.targets import make_deadlock_rule, select_target
+from planner.targets import make_deadlock_rule, make_target_rule
 from planner.trackers import HolonomicTracker, brake, make_diff_drive_tracker
 
 __all__ = ["FALLBACKS", "Plan", "PlanStats", "QPPlanner", "halfplanes_polygon", "make_policies"]
@@ -135,6 +135,7 @@ class QPPlanner:
         self.nv = 2 * self.basis.m
         # one component per stage, chosen here once
         self.obstacles = LidarObstacles(cfg.perception, layout.ray_angles, layout.lidar_range)
+        self.target = make_target_rule(cfg.waypoints, traj.horizon)
         self.deadlock = make_deadlock_rule(cfg.deadlock)
         self.regions, region_rows = make_regions(cfg.regions, self.basis, self.ts,
                                                  layout.max_peers, cfg.perception.max_circles)
@@ -169,8 +170,7 @@ class QPPlanner:
         # the last accepted plan re-expressed from now: warm start, linearisation, fallback
         prev = self.basis.shift(last[1], ego.time - last[0]) if last is not None else None
         circles = self.obstacles(ego)
-        target = select_target(ego.waypoints, ego.position, self.cfg.trajectory.horizon)
-        target = self.deadlock.aim(ego, target, circles)
+        target = self.deadlock.aim(ego, self.target(ego), circles)
         regions = self.regions.build(ego, circles, prev)
         qp = self.builder.build(ego, target, circles, regions, prev, last)
         solution = self.ladder.solve(qp, ego, regions, prev,

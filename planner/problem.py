@@ -206,7 +206,7 @@ class QPBuilder:
         cfg = self.cfg
         terms = [(self.H_der, np.zeros(self.nv)),
                  costs.terminal_cost(self.basis, target.point, cfg.q_final,
-                                     cfg.q_final_vel if target.is_goal else 0.0)]
+                                     cfg.q_final_vel if target.stop else 0.0)]
         terms += self.waypoints.cost_terms(target)
         if len(circles) and cfg.q_obs > 0:
             base = prev if prev is not None else self.hold(ego.position)

@@ -19,7 +19,7 @@ from planner.config import RegionConfig
 from planner.observation import EgoObservation
 from planner.polynomial import TrajectoryBasis
 from planner.prediction import predict_peers
-from planner.safe_region import safe_polytopes, segment_polytopes
+from planner.safe_region import path_anchors, safe_polytopes, segment_polytopes
 
 BOX_FACES = 4  # the `reach` box around the current position
 
@@ -65,14 +65,25 @@ class _Hyperplanes:
         return predict_peers(peers.positions, peers.velocities, peers.accelerations, peers.ages,
                              times, model=self.cfg.prediction)
 
+    def _anchors(self, ego: EgoObservation, circles: np.ndarray,
+                 prev: np.ndarray | None) -> np.ndarray | None:
+        """Where each obstacle plane's normal starts ('path': the previous plan's nearest
+        point; None: the reference point)."""
+        if not (self.max_obstacles and self.cfg.obstacle_normals == "path" and len(circles)
+                and prev is not None):
+            return None
+        path = np.vstack((ego.position[None, :], self.basis.evaluate(prev, self.ts)))
+        return path_anchors(path, circles[:, :2])
+
     def _polytopes(self, ego: EgoObservation, ref: np.ndarray, pred: np.ndarray,
-                   circles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   circles: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         peers = ego.peers
         return safe_polytopes(
             ego_ref=ref, ego_radius=ego.radius + self.cfg.safety_margin, peer_centers=pred,
             peer_radii=peers.radii, peer_mask=peers.present, mode=self.mode,
             obstacle_circles=circles if self.max_obstacles else self._no_circles,
             max_obstacles=self.max_obstacles, reach=self.cfg.reach, current=ego.position,
+            obstacle_anchors=self._anchors(ego, circles, prev),
         )
 
 
@@ -88,7 +99,7 @@ class SupportingRegions(_Hyperplanes):
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
         pred = self._predict(ego, self.ts)
-        A, b = self._polytopes(ego, self._reference(ego, prev), pred, circles)
+        A, b = self._polytopes(ego, self._reference(ego, prev), pred, circles, prev)
         return Regions(A, b)
 
 
@@ -108,7 +119,7 @@ class SweptSegmentRegions(SupportingRegions):
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
         pred = self._predict(ego, self.ts)
-        A, b = self._polytopes(ego, self._reference(ego, prev), pred, circles)
+        A, b = self._polytopes(ego, self._reference(ego, prev), pred, circles, prev)
         peers = ego.peers
         A, b = segment_polytopes(A, b, pred, peers.radii, peers.present,
                                  ego.radius + self.cfg.safety_margin, self.segments,
@@ -128,7 +139,7 @@ class BufferedRegions(_Hyperplanes):
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
         pred = self._predict(ego, self._now)
-        A, b = self._polytopes(ego, ego.position[None, :], pred, circles)
+        A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
         return Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
 

@@ -19,8 +19,13 @@ Modes (``mode=``):
   regions, inflated by their radii, never overlap.
 
 Lidar obstacle circles ``(x, y, r)`` may get supporting planes too (an option beyond the paper,
-which used them only in the cost). Four optional faces box the plan within ``reach`` of the
-current position so the QP stays bounded.
+which used them only in the cost). Their normals point from the reference point to the circle,
+or, given ``obstacle_anchors``, from each circle's anchor (the nearest point of the ego's path):
+a wall seen as a row of circles then gives planes along the wall instead of planes tilted across
+the robot's way (measured: a lone robot in a lane beside a wall swerved off its waypoints and was
+late by seconds). An anchored plane is used only where it keeps the reference points and the
+current position inside; elsewhere the reference point's plane is. Four optional faces box the
+plan within ``reach`` of the current position so the QP stays bounded.
 
 Overlap (after a contact, or a prediction error): if the reference point ``p_k`` (and, when
 given, the ``current`` position) already violates a plane, the plane is moved back to pass
@@ -38,7 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MODES", "SafeRegionInfo", "contains", "safe_polytopes", "segment_polytopes"]
+__all__ = ["MODES", "SafeRegionInfo", "contains", "path_anchors", "safe_polytopes",
+           "segment_polytopes"]
 
 MODES = ("supporting", "buffered")
 _BOX = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -89,6 +95,38 @@ def _planes(ref, centers, radii, ok, ego_radius, mode, cur, margin, anchor):
     return n, off, relaxed, degenerate
 
 
+def _anchored(n, off, rel, circles, anchors, ego_radius, ref, cur, margin):
+    """Obstacle planes with normals from `anchors` where they keep `ref` and `cur` inside."""
+    diff = circles[:, :2] - np.asarray(anchors, dtype=np.float64).reshape(-1, 2)  # (M, 2)
+    d = np.hypot(diff[:, 0], diff[:, 1])
+    na = diff / np.maximum(d, _TINY)[:, None]
+    off_a = np.einsum("ma,ma->m", na, circles[:, :2]) - circles[:, 2] - ego_radius
+    worst = (ref @ na.T).max(axis=0)  # (M,) the reference point nearest each plane
+    if cur is not None:
+        worst = np.maximum(worst, na @ cur)
+    use = (d > _TINY) & (worst + margin <= off_a)
+    if not use.any():
+        return n, off, rel
+    S = n.shape[0]
+    n = np.where(use[None, :, None], na[None], n)
+    off = np.where(use[None, :], np.broadcast_to(off_a, (S, len(off_a))), off)
+    rel = rel & ~use[None, :]
+    return n, off, rel
+
+
+def path_anchors(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
+    """The point of the polyline `path (P, 2)` nearest each of `centers (M, 2)`."""
+    a, ab = path[:-1], np.diff(path, axis=0)  # (P-1, 2)
+    if len(ab) == 0:
+        return np.repeat(path[:1], len(centers), axis=0)
+    ac = centers[:, None, :] - a[None]  # (M, P-1, 2)
+    t = np.clip(np.einsum("mpa,pa->mp", ac, ab) / np.maximum((ab * ab).sum(axis=1), _TINY),
+                0.0, 1.0)
+    q = a[None] + t[..., None] * ab[None]  # (M, P-1, 2)
+    dist = np.hypot(*(centers[:, None, :] - q).transpose(2, 0, 1))
+    return q[np.arange(len(centers)), dist.argmin(axis=1)]
+
+
 def safe_polytopes(
     ego_ref: np.ndarray,
     ego_radius: float,
@@ -102,6 +140,7 @@ def safe_polytopes(
     current: np.ndarray | None = None,
     feasibility_margin: float = 1e-3,
     return_info: bool = False,
+    obstacle_anchors: np.ndarray | None = None,
 ):
     """Polytopes ``A (S, F, 2)``, ``b (S, F)``, ``F = K + max_obstacles + (4 if reach)``.
 
@@ -110,7 +149,9 @@ def safe_polytopes(
     inflated (section V-B), ``peer_mask`` ``(K,)`` or ``(K, S)`` present (default all).
     ``obstacle_circles (M, 3)`` rows ``x, y, r`` with ``M <= max_obstacles``. ``reach``: half
     size of the box around ``current`` (or ``ego_ref[0]``); None for no box. ``current (2,)``
-    is kept inside every plane as well. With ``return_info`` also a :class:`SafeRegionInfo`.
+    is kept inside every plane as well. ``obstacle_anchors (M, 2)``: points the obstacle
+    normals start from (see the module docstring). With ``return_info`` also a
+    :class:`SafeRegionInfo`.
     """
     if mode not in MODES:
         raise ValueError(f"safe region mode {mode!r}; allowed: {list(MODES)}")
@@ -154,6 +195,9 @@ def safe_polytopes(
         n, off, rel, deg = _planes(
             ref, centers, circles[None, :, 2], ok, ego_radius, "supporting", cur, margin, anchor
         )
+        if obstacle_anchors is not None:
+            n, off, rel = _anchored(n, off, rel, circles, obstacle_anchors, ego_radius, ref, cur,
+                                    margin)
         sl = slice(K, K + M)
         A[:, sl], b[:, sl], relaxed[:, sl], degenerate[:, sl] = n, off, rel, deg
     if n_box:

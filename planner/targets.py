@@ -12,17 +12,18 @@ from typing import Protocol
 
 import numpy as np
 
-from planner.config import DeadlockConfig
+from planner.config import DeadlockConfig, WaypointConfig
 from planner.observation import EgoObservation, Waypoints
 
 
 @dataclass(frozen=True)
 class Target:
-    """The terminal target (eq. 14), whether it is the goal (then its velocity is weighed too),
-    and the waypoints stamped inside the horizon as (xy, time) pairs."""
+    """The terminal target (eq. 14), whether the plan should come to rest there (the goal, or a
+    waypoint to turn back at: then the terminal velocity is weighed too), and the waypoints
+    timed inside the horizon as (xy, time) pairs."""
 
     point: np.ndarray
-    is_goal: bool
+    stop: bool
     inside: tuple[tuple[np.ndarray, float], ...]
 
 
@@ -45,6 +46,70 @@ def select_target(waypoints: Waypoints, position: np.ndarray, horizon: float) ->
     if len(beyond):
         return Target(points[beyond[0]].astype(np.float64), False, inside)
     return Target(points[-1].astype(np.float64), goal_visible, inside)
+
+
+class TargetRule(Protocol):
+    def __call__(self, ego: EgoObservation) -> Target: ...
+
+
+class BeyondHorizon:
+    """The paper's reading: `select_target` on the observed stamps."""
+
+    def __init__(self, horizon: float) -> None:
+        self.horizon = horizon
+
+    def __call__(self, ego: EgoObservation) -> Target:
+        return select_target(ego.waypoints, ego.position, self.horizon)
+
+
+class TimedPath:
+    """Ours: the waypoints re-timed to be feasible, and the target where that timed path is at
+    the horizon's end.
+
+    Along the path from the robot through its next waypoints, waypoint k gets the arrival time
+    a_k = max(stamp_k, a_{k-1} + |w_k - w_{k-1}| / (catch_up * max_speed)), a_0 = 0 at the
+    robot: never before its stamp (an early robot holds its schedule), never faster than
+    catch-up speed (a late one hurries). The waypoints with a_k inside the horizon are the
+    waypoint term's; the terminal target is the path's point at the horizon's end (between
+    waypoints by time), so the plan keeps moving through a waypoint instead of stopping at it —
+    unless the path turns back there (the robot passed it by): then the plan stops at it.
+    """
+
+    def __init__(self, horizon: float, catch_up: float, lead: float = 0.0) -> None:
+        self.horizon, self.catch_up, self.lead = horizon, catch_up, lead
+
+    def __call__(self, ego: EgoObservation) -> Target:
+        wps = ego.waypoints
+        valid = np.flatnonzero(wps.valid)
+        if len(valid) == 0:
+            return Target(np.asarray(ego.position, dtype=np.float64), True, ())
+        points = wps.points[valid].astype(np.float64)
+        goal_visible = len(valid) < len(wps.valid)
+        speed = max(self.catch_up * ego.max_speed, 1e-6)
+        T = self.horizon
+        prev_p, prev_t = np.asarray(ego.position, dtype=np.float64), 0.0
+        inside = []
+        heading_in = None
+        for xy, stamp in zip(points, wps.time_left[valid]):
+            step = xy - prev_p
+            if heading_in is not None and float(step @ heading_in) < 0.0:
+                # the path turns back at the last waypoint (one passed by, say): stop there
+                # first; aiming beyond it pulls the plan both ways and the robot stands still
+                return Target(prev_p, True, tuple(inside))
+            seg = math.hypot(step[0], step[1])
+            t = max(float(stamp) - self.lead, prev_t + seg / speed)
+            if t > T:  # the path crosses the horizon's end on this segment
+                f = (T - prev_t) / (t - prev_t)
+                return Target(prev_p + f * step, False, tuple(inside))
+            inside.append((xy, t))
+            prev_p, prev_t, heading_in = xy, t, step
+        return Target(points[-1], goal_visible, tuple(inside))
+
+
+def make_target_rule(config: WaypointConfig, horizon: float) -> TargetRule:
+    if config.target == "timed_path":
+        return TimedPath(horizon, config.catch_up, config.lead)
+    return BeyondHorizon(horizon)
 
 
 class DeadlockRule(Protocol):
@@ -119,7 +184,7 @@ class RightHandRule:
                     self.side = 1.0
         else:
             return target
-        return Target(p + rotate(tgt - p, self.side * cfg.angle), target.is_goal, target.inside)
+        return Target(p + rotate(tgt - p, self.side * cfg.angle), target.stop, target.inside)
 
 
 def make_deadlock_rule(config: DeadlockConfig) -> DeadlockRule:

@@ -1,11 +1,11 @@
 """Closed loop: the planner drives whole intersection episodes in mrenv (slow; fixed seeds).
 
 The seeds were picked once by hand from 0-9 and are fixed: no seed
-search at test time. Eight Fireflies need longer than the default 1000 cycles (40 s): on seeds
-0-7 every robot arrived after 1107-1445 cycles, while at 1000 cycles two of them were still
-waiting their turn in the junction. Four Turtlebots on the small intersection: all arrived on
-seeds 0, 2, 4, 6, 8 of 0-9 with the offset-point tracker (one or two robots timed out at 2500
-cycles on the others); seed 8 is kept for both trackers.
+search at test time. Eight Fireflies arrive within the env's default 1000 cycles (40 s) since the
+timed-path target and path-anchored wall planes (before, they needed 1107-1445 cycles). Four
+Turtlebots on the small intersection: all arrived on seeds 0, 2, 4, 6, 8 of 0-9 with the
+offset-point tracker (one or two robots timed out at 2500 cycles on the others); seed 8 is kept
+for both trackers.
 """
 
 from __future__ import annotations
@@ -38,11 +38,17 @@ def test_intersection_4_holonomic() -> None:
 
 
 def test_intersection_8_holonomic() -> None:
-    check(*run(7, num_robots=8, max_cycles=2000))
+    check(*run(7, num_robots=8))
 
 
 @pytest.mark.parametrize("tracker", ["mpc", "offset"])
 def test_intersection_4_diff_drive(tracker: str) -> None:
+    # The offset-point law drives back and forth when the plan holds the schedule of these slow
+    # robots, so it runs with the paper's target rule and robot-centred wall planes, which keep
+    # its plan moving ahead (seeds 0-8 step 2: 95 % against 65 %; docs/decisions.md).
     cfg = PlannerConfig.best().replace(tracking={"diff_drive": tracker})
+    if tracker == "offset":
+        cfg = cfg.replace(waypoints={"target": "beyond_horizon"},
+                          regions={"obstacle_normals": "position"})
     check(*run(8, cfg, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
                max_cycles=2500))

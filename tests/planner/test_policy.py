@@ -14,7 +14,7 @@ from mrenv.render import Overlay
 from planner import Plan, PlannerConfig, QPPlanner, make_policies
 from planner.observation import decode
 from planner.qp import QPResult, QPStatus
-from planner.targets import RightHandRule, Target, make_deadlock_rule
+from planner.targets import RightHandRule, Target, TimedPath, make_deadlock_rule
 
 NUM_RAYS = 64
 RANGE = 6.0
@@ -424,7 +424,8 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("trajectory", "limit_norm"), ("waypoints", "mode"),
                     ("fallback", "check_previous"), ("deadlock", "rule"),
                     ("trajectory", "initial_acceleration"), ("solver", "backend"),
-                    ("solver", "row_selection")}
+                    ("solver", "row_selection"), ("waypoints", "target"),
+                    ("regions", "obstacle_normals")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory
@@ -435,7 +436,9 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
     assert traj.degree == 5 and traj.num_samples == 30
     # ours (best() docstring)
     assert best["regions"] == {**paper["regions"], "mode": "buffered",
-                               "obstacle_hyperplanes": True}
+                               "obstacle_hyperplanes": True, "obstacle_normals": "path"}
+    assert paper["waypoints"]["target"] == "beyond_horizon"
+    assert best["waypoints"]["target"] == "timed_path"
     assert best["solver"]["backend"] == "daqp" and best["solver"]["row_selection"]
     assert best["perception"]["split_jump"] == 0.3
     assert best["perception"]["max_cluster_length"] == 0.6
@@ -536,3 +539,55 @@ def test_the_rule_advances_once_per_cycle() -> None:
     planner.builder.build(ego, Target(np.array([4.0, 0.0]), False, ()), np.zeros((0, 3)),
                           planner.regions.build(ego, np.zeros((0, 3)), None), None, None)
     assert planner.deadlock.escape_until == until
+
+
+# --- the timed path ------------------------------------------------------------------------------
+
+
+def ego_with_waypoints(layout: ObservationLayout, rows, pos=(0.0, 0.0)):
+    """Decoded observation of a robot at `pos` (top speed 2 m/s) with waypoint rows
+    (x, y, time_left)."""
+    o = layout.unpack(make_obs(layout, pos=pos))
+    o["waypoints"][:] = 0.0
+    for i, (x, y, t) in enumerate(rows):
+        o["waypoints"][i] = (x, y, t, 1.0)
+    return decode(layout.pack(o), layout)
+
+
+def test_timed_path_keeps_the_schedule_and_catches_up() -> None:
+    """catch_up 0.5 of 2 m/s = 1 m/s. On time: the waypoints keep their stamps and the target is
+    where the path is at the horizon's end (3 s). Late: each waypoint as soon as reachable."""
+    layout = standalone_layout()
+    rule = TimedPath(horizon=3.0, catch_up=0.5)
+    on_time = rule(ego_with_waypoints(layout, [(1.0, 0.0, 2.0), (1.0, 2.0, 4.0)]))
+    assert [t for _, t in on_time.inside] == [2.0]
+    np.testing.assert_allclose(on_time.point, [1.0, 1.0], atol=1e-6)  # halfway, at t = 3 s
+    assert not on_time.stop
+    late = rule(ego_with_waypoints(layout, [(1.0, 0.0, -5.0), (1.0, 1.0, -3.0),
+                                            (3.0, 1.0, -1.0)]))
+    np.testing.assert_allclose([t for _, t in late.inside], [1.0, 2.0], atol=1e-6)
+    np.testing.assert_allclose(late.point, [2.0, 1.0], atol=1e-6)  # 1 m/s along the path
+    goal = rule(ego_with_waypoints(layout, [(1.0, 0.0, 0.5)]))  # the goal (the rest invalid)
+    assert goal.stop and len(goal.inside) == 1
+    np.testing.assert_allclose(goal.inside[0][1], 1.0, atol=1e-6)  # 1 m at 1 m/s
+
+
+def test_timed_path_stops_where_it_turns_back() -> None:
+    """A waypoint passed by: the path back to it and on turns around, so the target is that
+    waypoint and the plan comes to rest there (aiming beyond pulls both ways)."""
+    layout = standalone_layout()
+    t = TimedPath(horizon=3.0, catch_up=0.8)(
+        ego_with_waypoints(layout, [(0.0, 1.0, -2.0), (0.0, 3.0, 1.0)], pos=(0.0, 1.6)))
+    np.testing.assert_allclose(t.point, [0.0, 1.0], atol=1e-6)
+    assert t.stop and len(t.inside) == 1
+
+
+def test_a_lone_robot_keeps_its_schedule() -> None:
+    """Known answer: alone at the intersection (waypoints stamped at half its top speed, lanes
+    beside the walls) the best preset reaches every waypoint on time (the old target rule and
+    robot-centred wall planes made it seconds late: docs/decisions.md)."""
+    for seed in (0, 1, 2):
+        env = mrenv.parallel_env("intersection", num_robots=1)
+        result = mrenv.rollout(env, make_policies(env), seed=seed)
+        late = env.team_state().route_lateness(0)
+        assert result.success_rate == 1.0 and np.all(late <= 0.5), (seed, late)

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.safe_region import MODES, contains, safe_polytopes, segment_polytopes
+from planner.safe_region import (
+    MODES,
+    contains,
+    path_anchors,
+    safe_polytopes,
+    segment_polytopes,
+)
 
 R_E = 0.3
 
@@ -199,3 +205,46 @@ def test_segment_polytopes_keep_the_current_position_inside():
                                [(2, np.arange(6))], np.zeros(2), feasibility_margin=1e-3)
     assert bs[0, 0] == pytest.approx(1e-3)  # moved back to just beyond the current position
     assert contains(As[0], bs[0], np.zeros(2))
+
+
+def test_path_anchors_are_the_nearest_points_of_the_polyline():
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0]])
+    centers = np.array([[1.0, 1.0], [5.0, 1.5], [-1.0, -1.0], [6.0, 3.0]])
+    np.testing.assert_allclose(path_anchors(path, centers),
+                               [[1.0, 0.0], [4.0, 1.5], [0.0, 0.0], [4.0, 2.0]])
+    np.testing.assert_allclose(path_anchors(path[:1], centers), np.zeros((4, 2)))
+
+
+def test_anchored_obstacle_planes_run_along_a_wall():
+    """A wall to the right (x = 0.5) seen as a row of circles, the path running along it: from
+    the path each plane is the wall itself (normal +x); from the robot's position the planes
+    ahead tilt across the way and cut the lane."""
+    p = np.zeros(2)
+    ys = np.arange(0.0, 3.1, 0.5)
+    circles = np.column_stack((np.full(len(ys), 0.8), ys, np.full(len(ys), 0.3)))
+    path = np.column_stack((np.zeros(7), np.linspace(0.0, 3.0, 7)))
+    args = dict(ego_radius=0.15, peer_centers=np.zeros((0, 1, 2)), peer_radii=np.zeros(0),
+                obstacle_circles=circles, max_obstacles=len(circles), reach=None, current=p)
+    A, b = safe_polytopes(p[None], **args, obstacle_anchors=path_anchors(path, circles[:, :2]))
+    np.testing.assert_allclose(A[0], np.tile([1.0, 0.0], (len(ys), 1)), atol=1e-12)
+    np.testing.assert_allclose(b[0], 0.8 - 0.3 - 0.15)
+    assert np.all(A[0] @ [0.0, 3.0] <= b[0])  # straight up the lane stays inside
+    A0, b0 = safe_polytopes(p[None], **args)
+    assert np.any(A0[0] @ [0.0, 3.0] > b0[0])  # the robot-centred planes block it
+
+
+def test_an_anchor_whose_plane_would_cut_the_robot_is_not_used():
+    """The path runs through an inflated circle: the plane from its anchor (normal +x, offset
+    below the robot's x) would cut the robot off, so the robot-centred plane stays."""
+    p = np.zeros(2)
+    circles = np.array([[0.3, 1.0, 0.3]])
+    path = np.array([[0.0, 0.0], [0.0, 2.0]])
+    anchors = path_anchors(path, circles[:, :2])
+    np.testing.assert_allclose(anchors, [[0.0, 1.0]])
+    args = dict(ego_radius=0.15, peer_centers=np.zeros((0, 1, 2)), peer_radii=np.zeros(0),
+                obstacle_circles=circles, max_obstacles=1, reach=None, current=p)
+    A, b = safe_polytopes(p[None], **args, obstacle_anchors=anchors)
+    A0, b0 = safe_polytopes(p[None], **args)
+    np.testing.assert_array_equal(A, A0)
+    np.testing.assert_array_equal(b, b0)
+    np.testing.assert_allclose(A0[0, 0], np.array([0.3, 1.0]) / np.hypot(0.3, 1.0))

@@ -25,30 +25,38 @@ HERE = Path(__file__).resolve().parent
 OUT = HERE / "recorded_plans.npz"
 STEPS = 80
 
+
+
+def before() -> PlannerConfig:
+    """`best` as it was when the runs were recorded (options added since then turned off)."""
+    return PlannerConfig.best().replace(waypoints={"target": "beyond_horizon"},
+                                        regions={"obstacle_normals": "position"})
+
+
 # name -> (planner config, env kwargs, seed); each one exercises a different set of components
 CASES = {
     "paper_holonomic": (lambda: PlannerConfig.paper(), {"num_robots": 4}, 3),
     "paper_holonomic_daqp": (lambda: PlannerConfig.paper().replace(solver={"backend": "daqp"}),
                              {"num_robots": 4}, 3),
-    "best_holonomic": (lambda: PlannerConfig.best(), {"num_robots": 6}, 1),
+    "best_holonomic": (lambda: before(), {"num_robots": 6}, 1),
     "best_bezier_supporting": (
-        lambda: PlannerConfig.best().replace(trajectory={"basis": "bezier"},
+        lambda: before().replace(trajectory={"basis": "bezier"},
                                              regions={"mode": "supporting"}),
         {"num_robots": 4}, 2),
     "best_bezier_buffered_proxsuite": (
-        lambda: PlannerConfig.best().replace(
+        lambda: before().replace(
             trajectory={"basis": "bezier"},
             solver={"backend": "proxsuite", "row_selection": False}),
         {"num_robots": 4}, 4),
     "best_turtlebot_mpc": (
-        lambda: PlannerConfig.best(),
+        lambda: before(),
         {"num_robots": 4, "robot": "turtlebot3_burger", "arm_width": 2.0, "arm_length": 2.5}, 8),
     "paper_turtlebot_offset_free": (
         lambda: PlannerConfig.paper().replace(tracking={"diff_drive": "offset"},
                                               trajectory={"initial_acceleration": "free"}),
         {"num_robots": 4, "robot": "turtlebot3_burger", "arm_width": 2.0, "arm_length": 2.5}, 5),
     "best_deadlock_swap": (
-        lambda: PlannerConfig.best().replace(deadlock={"time": 0.4}), {"num_robots": 6}, 0),
+        lambda: before().replace(deadlock={"time": 0.4}), {"num_robots": 6}, 0),
 }
 SCENARIO = {"best_deadlock_swap": "circle_swap"}
 LONGER = {"best_deadlock_swap": 150}  # the right-hand rule triggers after ~2 s
