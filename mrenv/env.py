@@ -134,6 +134,8 @@ class MultiRobotEnv(ParallelEnv):
                     f"unknown config key {key!r} for scenario {scenario!r}; allowed: env keys "
                     f"{sorted(env_keys)} and {scenario} keys {sorted(scen_keys)}"
                 )
+        dt = cfg_dict.get("dt", EnvConfig.__dataclass_fields__["dt"].default)
+        cfg_dict = {**probe.env_defaults(dt), **cfg_dict}
         self.config = EnvConfig.from_dict(cfg_dict)
         self.scenario_name = scenario
         self.scenario = make_scenario(scenario, scen_dict)

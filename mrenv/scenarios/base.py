@@ -71,6 +71,12 @@ class Scenario:
     class Options:
         pass
 
+    def env_defaults(self, dt: float) -> dict[str, Any]:
+        """`EnvConfig` keys this scenario changes from the env's defaults (a benchmark's robot,
+        team size or episode length); what the user passes wins. `dt` is the control period
+        the env will use."""
+        return {}
+
     def __init__(self, options: Any) -> None:
         self.options = options
 

@@ -1,10 +1,9 @@
 """LSC-DR's forest benchmark: an antipodal swap on a circle through random static trees.
 
 Also home of the settings that LSC-DR's 2D benchmarks (`forest_swap` and `maze`) share:
-`BENCHMARK_ROBOT`, `EPISODE_SECONDS` and `benchmark_env`. A scenario cannot set `EnvConfig`
-defaults (robot, team size, episode length), so pass them explicitly:
-
-    env = mrenv.parallel_env("forest_swap", **benchmark_env())
+`BENCHMARK_ROBOT`, `EPISODE_SECONDS` and `benchmark_env`, which both scenarios give as their
+`EnvConfig` defaults (`Scenario.env_defaults`): `mrenv.parallel_env("forest_swap")` is LSC-DR's
+setting, and any key passed explicitly (`num_robots=6`, `robot="asctec_firefly"`) wins.
 """
 
 from __future__ import annotations
@@ -73,12 +72,16 @@ class ForestSwap(Scenario):
     the only waypoint, stamped at `speed_fraction * max_speed` along the straight line. A
     walled square arena lies `margin` beyond the robots.
 
-    LSC-DR's setting: 10 robots of `BENCHMARK_ROBOT` (radius 0.15 m, 1 m/s, 2 m/s^2) and a 60 s
-    episode, i.e. `mrenv.parallel_env("forest_swap", **benchmark_env())`; the `EnvConfig`
-    defaults (4 Firefly robots, 1000 cycles) apply otherwise.
+    Defaults to LSC-DR's setting: 10 robots of `BENCHMARK_ROBOT` (radius 0.15 m, 1 m/s,
+    2 m/s^2) and a 60 s episode (`benchmark_env`).
     """
 
     name = "forest_swap"
+
+    def env_defaults(self, dt: float) -> dict[str, Any]:
+        defaults = benchmark_env(dt)
+        del defaults["dt"]
+        return defaults
 
     @dataclass(frozen=True)
     class Options:

@@ -11,7 +11,7 @@ import math
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from mrenv.scenarios.base import (
     timed_path,
     too_many,
 )
+from mrenv.scenarios.forest_swap import benchmark_env
 
 Cell = tuple[int, int]
 """A maze cell (column, row); column 0 is the west side, row 0 the south side."""
@@ -178,13 +179,17 @@ class Maze(Scenario):
     inside the maze: in a dense maze only dead ends let them pass. `env.scenario.layout` is the
     last episode's `MazeLayout`.
 
-    LSC-DR's setting: 10 robots of `BENCHMARK_ROBOT` (radius 0.15 m, 1 m/s, 2 m/s^2) and a 60 s
-    episode: `mrenv.parallel_env("maze", density="dense", **benchmark_env())` (see
-    `mrenv.scenarios.forest_swap`); the `EnvConfig` defaults (4 Firefly robots of radius
-    0.33 m, 1000 cycles) apply otherwise, and Fireflies do not fit a dense maze.
+    Defaults to LSC-DR's setting: 10 robots of `BENCHMARK_ROBOT` (radius 0.15 m, 1 m/s,
+    2 m/s^2) and a 60 s episode (`mrenv.scenarios.forest_swap.benchmark_env`); Fireflies
+    (radius 0.33 m) do not fit a dense maze.
     """
 
     name = "maze"
+
+    def env_defaults(self, dt: float) -> dict[str, Any]:
+        defaults = benchmark_env(dt)
+        del defaults["dt"]
+        return defaults
 
     @dataclass(frozen=True)
     class Options:

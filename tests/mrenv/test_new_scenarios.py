@@ -259,9 +259,22 @@ def test_bad_team_sizes():
     big = make("maze", num_robots=40, density="dense")  # the lobbies grow to hold the team
     big.reset(seed=0)
     assert len(big.scenario_spec.starts) == 40
-    # the default EnvConfig robot (Firefly, radius 0.33 m) cannot enter 0.5 m corridors
+    # a Firefly (radius 0.33 m) cannot enter 0.5 m corridors
     with pytest.raises(ScenarioError, match="radius 0.33 m do not fit corridors of 0.5 m"):
-        mrenv.parallel_env("maze", density="dense", num_robots=2).reset(seed=0)
+        mrenv.parallel_env("maze", density="dense", num_robots=2,
+                           robot="asctec_firefly").reset(seed=0)
+
+
+@pytest.mark.parametrize("scenario", ["forest_swap", "maze"])
+def test_the_benchmark_setting_is_the_default_and_explicit_keys_win(scenario):
+    env = mrenv.parallel_env(scenario)
+    assert env.config.num_robots == 10 and env.config.max_cycles == 1500
+    assert all(s.radius == 0.15 and s.max_speed == 1.0 and s.max_accel == 2.0
+               for s in env.specs)
+    env = mrenv.parallel_env(scenario, num_robots=4, max_cycles=100, robot="asctec_firefly")
+    assert (env.config.num_robots, env.config.max_cycles) == (4, 100)
+    assert env.specs[0].radius == 0.33
+    assert mrenv.parallel_env("intersection").config.num_robots == 4  # others unchanged
 
 
 @pytest.mark.parametrize("scenario, options", [
