@@ -151,7 +151,11 @@ class RegionConfig:
     polytope at every sample. Sizes grow by `safety_margin`; `obstacle_hyperplanes` adds one
     face per lidar circle, its normal toward the circle from the robot's position
     (`obstacle_normals='position'`) or from the nearest point of its previous plan ('path':
-    planes along a wall instead of across the way); `reach` bounds the region with a box."""
+    planes along a wall instead of across the way); `reach` bounds the region with a box.
+    A plane that would cut off the robot (after an overlap of the inflated sizes) is moved to
+    pass `overlap_margin` beyond it: with a margin, two robots standing inside each other's
+    margins may close in by that much every cycle (measured: 1e-3 m let two still robots creep
+    into contact over 20 s); with 0 they may only part."""
 
     mode: RegionMode = "buffered"
     prediction: Prediction = "constant_acceleration"
@@ -159,10 +163,12 @@ class RegionConfig:
     safety_margin: float = 0.05
     obstacle_hyperplanes: bool = True
     obstacle_normals: ObstacleNormals = "path"
+    overlap_margin: float = 0.0
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, positive=("reach",), non_negative=("safety_margin",))
+        _check_numbers(self, positive=("reach",), non_negative=("safety_margin",
+                                                                  "overlap_margin"))
 
 
 @dataclass(frozen=True)
@@ -268,7 +274,7 @@ _PAPER: dict[str, dict[str, Any]] = {
     "trajectory": {"initial_acceleration": "measured", "limit_norm": "box"},
     "waypoints": {"mode": "equality", "target": "beyond_horizon"},
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
-                "obstacle_normals": "position"},
+                "obstacle_normals": "position", "overlap_margin": 1e-3},
     "perception": {"split_jump": 1e9, "max_cluster_length": 0.0},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},

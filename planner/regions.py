@@ -84,6 +84,7 @@ class _Hyperplanes:
             obstacle_circles=circles if self.max_obstacles else self._no_circles,
             max_obstacles=self.max_obstacles, reach=self.cfg.reach, current=ego.position,
             obstacle_anchors=self._anchors(ego, circles, prev),
+            feasibility_margin=self.cfg.overlap_margin,
         )
 
 
@@ -123,7 +124,7 @@ class SweptSegmentRegions(SupportingRegions):
         peers = ego.peers
         A, b = segment_polytopes(A, b, pred, peers.radii, peers.present,
                                  ego.radius + self.cfg.safety_margin, self.segments,
-                                 ego.position)
+                                 ego.position, self.cfg.overlap_margin)
         return Regions(A[self.sample_segment], b[self.sample_segment])
 
 

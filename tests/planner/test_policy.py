@@ -425,7 +425,7 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("fallback", "check_previous"), ("deadlock", "rule"),
                     ("trajectory", "initial_acceleration"), ("solver", "backend"),
                     ("solver", "row_selection"), ("waypoints", "target"),
-                    ("regions", "obstacle_normals")}
+                    ("regions", "obstacle_normals"), ("regions", "overlap_margin")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory
@@ -436,7 +436,8 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
     assert traj.degree == 5 and traj.num_samples == 30
     # ours (best() docstring)
     assert best["regions"] == {**paper["regions"], "mode": "buffered",
-                               "obstacle_hyperplanes": True, "obstacle_normals": "path"}
+                               "obstacle_hyperplanes": True, "obstacle_normals": "path",
+                               "overlap_margin": 0.0}
     assert paper["waypoints"]["target"] == "beyond_horizon"
     assert best["waypoints"]["target"] == "timed_path"
     assert best["solver"]["backend"] == "daqp" and best["solver"]["row_selection"]
@@ -591,3 +592,17 @@ def test_a_lone_robot_keeps_its_schedule() -> None:
         result = mrenv.rollout(env, make_policies(env), seed=seed)
         late = env.team_state().route_lateness(0)
         assert result.success_rate == 1.0 and np.all(late <= 0.5), (seed, late)
+
+
+@pytest.mark.parametrize("margin", [0.0, 1e-3])
+def test_overlapping_margins_let_the_robots_only_part(margin: float) -> None:
+    """Two Fireflies 0.70 m apart, inside each other's safety margins (0.33 + 0.05 each): the
+    buffered plane is moved back to the robot itself plus `overlap_margin`; with 0 it may not
+    close in at all (a margin lets it creep that much closer every cycle)."""
+    layout = standalone_layout()
+    cfg = PlannerConfig().replace(regions={"overlap_margin": margin})
+    planner = QPPlanner("robot_0", layout, cfg)
+    ego = decode(make_obs(layout, peers=[(0.7, 0.0, 0.0, 0.0)]), layout)
+    regions = planner.regions.build(ego, np.zeros((0, 3)), None)
+    np.testing.assert_allclose(regions.A[0, 0], [1.0, 0.0])
+    np.testing.assert_allclose(regions.b[:, 0], margin, atol=1e-12)

@@ -30,7 +30,8 @@ STEPS = 80
 def before() -> PlannerConfig:
     """`best` as it was when the runs were recorded (options added since then turned off)."""
     return PlannerConfig.best().replace(waypoints={"target": "beyond_horizon"},
-                                        regions={"obstacle_normals": "position"})
+                                        regions={"obstacle_normals": "position",
+                                                 "overlap_margin": 1e-3})
 
 
 # name -> (planner config, env kwargs, seed); each one exercises a different set of components
