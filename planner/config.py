@@ -221,13 +221,17 @@ class DeadlockConfig:
     """`rule='right_hand'` (ours): a robot nearly still for `time` while its target is over a
     metre away aims `angle` rad to the right of its target for `time`; with `wall_aware` to the
     left when a lidar circle comes within `wall_clearance` of the right-hand aim 1 m ahead and
-    the left is clearer."""
+    the left is clearer. The waypoint terms are dropped while it escapes unless
+    `waypoints_while_escaping` (they pull the plan back into the block: a swap of 6 stood
+    still with them). An angle past a right angle (1.6 rad) also opens the gaps a ring of
+    robots needs to turn (at 0.8 rad the ring only pressed inward)."""
 
     rule: DeadlockRule = "right_hand"
-    time: float = 1.0
-    angle: float = 0.8
+    time: float = 0.5
+    angle: float = 1.6
     wall_aware: bool = True
     wall_clearance: float = 0.5
+    waypoints_while_escaping: bool = False
 
     def __post_init__(self) -> None:
         _check_choices(self)

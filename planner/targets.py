@@ -184,7 +184,8 @@ class RightHandRule:
                     self.side = 1.0
         else:
             return target
-        return Target(p + rotate(tgt - p, self.side * cfg.angle), target.stop, target.inside)
+        inside = target.inside if cfg.waypoints_while_escaping else ()
+        return Target(p + rotate(tgt - p, self.side * cfg.angle), target.stop, inside)
 
 
 def make_deadlock_rule(config: DeadlockConfig) -> DeadlockRule:

@@ -53,3 +53,10 @@ def test_intersection_4_diff_drive(tracker: str) -> None:
                           regions={"obstacle_normals": "position", "overlap_margin": 1e-3})
     check(*run(8, cfg, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
                max_cycles=2500))
+
+
+def test_circle_swap_6_without_jitter() -> None:
+    """The perfectly symmetric swap deadlocks buffered cells in the centre; the right-hand rule
+    (past a right angle, waypoint terms dropped while escaping) turns the ring until all pass."""
+    env = mrenv.parallel_env("circle_swap", num_robots=6)
+    check(env, mrenv.rollout(env, make_policies(env), seed=0))

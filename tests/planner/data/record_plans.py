@@ -29,9 +29,10 @@ STEPS = 80
 
 def before() -> PlannerConfig:
     """`best` as it was when the runs were recorded (options added since then turned off)."""
-    return PlannerConfig.best().replace(waypoints={"target": "beyond_horizon"},
-                                        regions={"obstacle_normals": "position",
-                                                 "overlap_margin": 1e-3})
+    return PlannerConfig.best().replace(
+        waypoints={"target": "beyond_horizon"},
+        regions={"obstacle_normals": "position", "overlap_margin": 1e-3},
+        deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True})
 
 
 # name -> (planner config, env kwargs, seed); each one exercises a different set of components
