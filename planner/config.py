@@ -123,17 +123,19 @@ class WaypointConfig:
 
     `target='beyond_horizon'` (the paper's reading): the terminal target is the first waypoint
     stamped beyond the horizon; an overdue waypoint becomes the target itself. 'timed_path'
-    (ours): the waypoints get arrival times no earlier than their stamps and no earlier than
-    reachable at `catch_up` times the top speed along the path from the robot, and the target
-    is where that timed path is at the horizon's end (so a late robot hurries and an early one
-    holds its schedule). Waypoints timed inside the horizon are pinned as equalities (eq. 19,
-    `mode='equality'`) or pulled toward with weight `q_waypoint` (`mode='soft'`)."""
+    (ours): the waypoints get arrival times no earlier than `lead` s before their stamps and no
+    earlier than reachable at `catch_up` times the top speed along the path from the robot,
+    and the target is where that timed path is at the horizon's end (so a late robot hurries
+    and an early one holds its schedule). Measured: a 2 s lead bought slack at the crowded
+    intersection but broke the doorway's one-at-a-time schedule (4 % against 67 % success).
+    Waypoints timed inside the horizon are pinned as equalities (eq. 19, `mode='equality'`) or
+    pulled toward with weight `q_waypoint` (`mode='soft'`)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0
     target: WaypointTarget = "timed_path"
     catch_up: float = 0.8
-    lead: float = 2.0
+    lead: float = 0.5
 
     def __post_init__(self) -> None:
         _check_choices(self)
@@ -175,14 +177,16 @@ class RegionConfig:
 class PerceptionConfig:
     """Lidar to obstacle circles (section IV): clusters split at range jumps over `split_jump`
     and into pieces no longer than `max_cluster_length` (0: no limit), the nearest
-    `max_circles` kept."""
+    `max_circles` kept. `memory` > 0 keeps circles of the scans of the last `memory` s that
+    the current scan no longer shows (a wall seen edge-on from a doorway returns no ray)."""
 
     max_circles: int = 12
     split_jump: float = 0.3
     max_cluster_length: float = 0.6
+    memory: float = 0.3
 
     def __post_init__(self) -> None:
-        _check_numbers(self, non_negative=("split_jump", "max_cluster_length"))
+        _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory"))
         check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PerceptionConfig",
               "max_circles", self.max_circles, "an int >= 0")
 
@@ -279,7 +283,7 @@ _PAPER: dict[str, dict[str, Any]] = {
     "waypoints": {"mode": "equality", "target": "beyond_horizon"},
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
                 "obstacle_normals": "position", "overlap_margin": 1e-3},
-    "perception": {"split_jump": 1e9, "max_cluster_length": 0.0},
+    "perception": {"split_jump": 1e9, "max_cluster_length": 0.0, "memory": 0.0},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
     "deadlock": {"rule": "none"},

@@ -24,8 +24,40 @@ class LidarObstacles:
         self.cfg = config
         self.ray_angles = np.asarray(ray_angles)
         self.lidar_range = float(lidar_range)
+        self.reset()
+
+    def reset(self) -> None:
+        self._seen: list[tuple[float, np.ndarray]] = []  # (scan time, circles) remembered
 
     def __call__(self, ego: EgoObservation) -> np.ndarray:
+        circles = self._scan(ego)
+        if self.cfg.memory <= 0.0:
+            return circles
+        return self._remember(ego, circles)
+
+    def _remember(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+        """The scan's circles and those of earlier scans within `memory` s that no current
+        circle covers and no heard peer sits on, the nearest `max_circles` of them."""
+        cfg, peers = self.cfg, ego.peers
+        scan_time = ego.time - ego.lidar_age
+        self._seen = [(t, c) for t, c in self._seen
+                      if scan_time - t <= cfg.memory + 1e-9 and t != scan_time]
+        old = np.vstack([c for _, c in self._seen] + [np.zeros((0, 3))])
+        self._seen.append((scan_time, circles))
+        if not len(old):
+            return circles
+        if len(circles):  # covered by a current circle: the same piece seen again
+            d = np.hypot(*(old[:, None, :2] - circles[None, :, :2]).transpose(2, 0, 1))
+            old = old[~np.any(d + old[:, None, 2] <= circles[None, :, 2] + 0.1, axis=1)]
+        pc, pr = peers.positions[peers.present], peers.radii[peers.present]
+        if len(pc) and len(old):  # a peer has moved through where it was seen
+            d = np.hypot(*(old[:, None, :2] - pc[None]).transpose(2, 0, 1))
+            old = old[~np.any(d < pr[None] + old[:, None, 2] + 0.3, axis=1)]
+        merged = np.vstack((circles, old))
+        gap = np.hypot(*(merged[:, :2] - ego.position).T) - merged[:, 2]
+        return merged[np.argsort(gap, kind="stable")[: cfg.max_circles]]
+
+    def _scan(self, ego: EgoObservation) -> np.ndarray:
         cfg, peers = self.cfg, ego.peers
         scan_p, scan_heading = ego.position, ego.heading
         age = ego.lidar_age

@@ -159,6 +159,7 @@ class QPPlanner:
         self.last_plan = None
         self.last_accepted = None
         self.deadlock.reset()
+        self.obstacles.reset()
         self.solver.reset()
         for tracker in self.trackers:
             tracker.reset()

@@ -425,7 +425,8 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("fallback", "check_previous"), ("deadlock", "rule"),
                     ("trajectory", "initial_acceleration"), ("solver", "backend"),
                     ("solver", "row_selection"), ("waypoints", "target"),
-                    ("regions", "obstacle_normals"), ("regions", "overlap_margin")}
+                    ("regions", "obstacle_normals"), ("regions", "overlap_margin"),
+                    ("perception", "memory")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory
@@ -606,3 +607,23 @@ def test_overlapping_margins_let_the_robots_only_part(margin: float) -> None:
     regions = planner.regions.build(ego, np.zeros((0, 3)), None)
     np.testing.assert_allclose(regions.A[0, 0], [1.0, 0.0])
     np.testing.assert_allclose(regions.b[:, 0], margin, atol=1e-12)
+
+
+def test_obstacle_memory_keeps_what_the_scan_no_longer_shows() -> None:
+    """A circle seen at t = 0 and missing from the next scans is kept for `memory` s, then
+    dropped; a circle a peer now stands on is dropped at once."""
+    layout = standalone_layout()
+    angles = np.asarray(layout.ray_angles)
+    seen = ray_circle_ranges(angles, np.zeros(2), np.array([1.5, 0.0]), 0.3)
+    obstacles = QPPlanner("robot_0", layout, PlannerConfig()).obstacles
+    assert obstacles.cfg.memory == 0.3
+
+    def circles(time, lidar=None, peers=()):
+        return obstacles(decode(make_obs(layout, time=time, lidar=lidar, peers=peers), layout))
+
+    first = circles(0.0, seen)
+    assert len(first) >= 1 and np.all(np.hypot(*(first[:, :2] - [1.5, 0.0]).T) < 0.3)
+    np.testing.assert_allclose(circles(0.2), first)  # not seen, remembered
+    assert len(circles(0.4)) == 0  # older than memory
+    circles(1.0, seen)
+    assert len(circles(1.04, peers=[(1.5, 0.0, 0.0, 0.0)])) == 0  # a peer is there now
