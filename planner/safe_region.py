@@ -115,16 +115,10 @@ def _anchored(n, off, rel, circles, anchors, ego_radius, ref, cur, margin):
 
 
 def path_anchors(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """The point of the polyline `path (P, 2)` nearest each of `centers (M, 2)`."""
-    a, ab = path[:-1], np.diff(path, axis=0)  # (P-1, 2)
-    if len(ab) == 0:
-        return np.repeat(path[:1], len(centers), axis=0)
-    ac = centers[:, None, :] - a[None]  # (M, P-1, 2)
-    t = np.clip(np.einsum("mpa,pa->mp", ac, ab) / np.maximum((ab * ab).sum(axis=1), _TINY),
-                0.0, 1.0)
-    q = a[None] + t[..., None] * ab[None]  # (M, P-1, 2)
-    dist = np.hypot(*(centers[:, None, :] - q).transpose(2, 0, 1))
-    return q[np.arange(len(centers)), dist.argmin(axis=1)]
+    """The point of `path (P, 2)` (a finely sampled trajectory) nearest each of
+    `centers (M, 2)`."""
+    d = np.hypot(centers[:, None, 0] - path[None, :, 0], centers[:, None, 1] - path[None, :, 1])
+    return path[d.argmin(axis=1)]
 
 
 def safe_polytopes(

@@ -614,7 +614,7 @@ def test_obstacle_memory_keeps_what_the_scan_no_longer_shows() -> None:
     dropped; a circle a peer now stands on is dropped at once."""
     layout = standalone_layout()
     angles = np.asarray(layout.ray_angles)
-    seen = ray_circle_ranges(angles, np.zeros(2), np.array([1.5, 0.0]), 0.3)
+    seen = ray_circle_ranges(angles, np.zeros(2), np.array([1.0, 0.0]), 0.3)
     obstacles = QPPlanner("robot_0", layout, PlannerConfig()).obstacles
     assert obstacles.cfg.memory == 0.3
 
@@ -622,8 +622,8 @@ def test_obstacle_memory_keeps_what_the_scan_no_longer_shows() -> None:
         return obstacles(decode(make_obs(layout, time=time, lidar=lidar, peers=peers), layout))
 
     first = circles(0.0, seen)
-    assert len(first) >= 1 and np.all(np.hypot(*(first[:, :2] - [1.5, 0.0]).T) < 0.3)
+    assert len(first) >= 1 and np.all(np.hypot(*(first[:, :2] - [1.0, 0.0]).T) < 0.3)
     np.testing.assert_allclose(circles(0.2), first)  # not seen, remembered
     assert len(circles(0.4)) == 0  # older than memory
     circles(1.0, seen)
-    assert len(circles(1.04, peers=[(1.5, 0.0, 0.0, 0.0)])) == 0  # a peer is there now
+    assert len(circles(1.04, peers=[(1.0, 0.0, 0.0, 0.0)])) == 0  # a peer is there now

@@ -207,12 +207,11 @@ def test_segment_polytopes_keep_the_current_position_inside():
     assert contains(As[0], bs[0], np.zeros(2))
 
 
-def test_path_anchors_are_the_nearest_points_of_the_polyline():
-    path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0]])
-    centers = np.array([[1.0, 1.0], [5.0, 1.5], [-1.0, -1.0], [6.0, 3.0]])
-    np.testing.assert_allclose(path_anchors(path, centers),
-                               [[1.0, 0.0], [4.0, 1.5], [0.0, 0.0], [4.0, 2.0]])
-    np.testing.assert_allclose(path_anchors(path[:1], centers), np.zeros((4, 2)))
+def test_path_anchors_are_the_nearest_points_of_the_path():
+    path = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [2.0, 1.0]])
+    centers = np.array([[1.1, 0.6], [3.0, 1.2], [-1.0, -1.0]])
+    np.testing.assert_allclose(path_anchors(path, centers), [[1.0, 0.0], [2.0, 1.0], [0.0, 0.0]])
+    np.testing.assert_allclose(path_anchors(path[:1], centers), np.zeros((3, 2)))
 
 
 def test_anchored_obstacle_planes_run_along_a_wall():
@@ -222,7 +221,7 @@ def test_anchored_obstacle_planes_run_along_a_wall():
     p = np.zeros(2)
     ys = np.arange(0.0, 3.1, 0.5)
     circles = np.column_stack((np.full(len(ys), 0.8), ys, np.full(len(ys), 0.3)))
-    path = np.column_stack((np.zeros(7), np.linspace(0.0, 3.0, 7)))
+    path = np.column_stack((np.zeros(7), ys))  # samples abreast of the circles
     args = dict(ego_radius=0.15, peer_centers=np.zeros((0, 1, 2)), peer_radii=np.zeros(0),
                 obstacle_circles=circles, max_obstacles=len(circles), reach=None, current=p)
     A, b = safe_polytopes(p[None], **args, obstacle_anchors=path_anchors(path, circles[:, :2]))
@@ -238,7 +237,7 @@ def test_an_anchor_whose_plane_would_cut_the_robot_is_not_used():
     below the robot's x) would cut the robot off, so the robot-centred plane stays."""
     p = np.zeros(2)
     circles = np.array([[0.3, 1.0, 0.3]])
-    path = np.array([[0.0, 0.0], [0.0, 2.0]])
+    path = np.column_stack((np.zeros(21), np.linspace(0.0, 2.0, 21)))
     anchors = path_anchors(path, circles[:, :2])
     np.testing.assert_allclose(anchors, [[0.0, 1.0]])
     args = dict(ego_radius=0.15, peer_centers=np.zeros((0, 1, 2)), peer_radii=np.zeros(0),
