@@ -24,6 +24,7 @@ class LidarObstacles:
         self.cfg = config
         self.ray_angles = np.asarray(ray_angles)
         self.lidar_range = float(lidar_range)
+        self._merge = self._remember if config.memory > 0.0 else _current_only
         self.reset()
 
     def reset(self) -> None:
@@ -31,10 +32,7 @@ class LidarObstacles:
         self._kept_time = np.zeros(0)
 
     def __call__(self, ego: EgoObservation) -> np.ndarray:
-        circles = self._scan(ego)
-        if self.cfg.memory <= 0.0:
-            return circles
-        return self._remember(ego, circles)
+        return self._merge(ego, self._scan(ego))
 
     def _remember(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
         """The scan's circles and the last cycle's circles seen within `memory` s that no
@@ -79,3 +77,7 @@ class LidarObstacles:
             max_circles=cfg.max_circles,
         )
         return np.column_stack((centers, radii)) if len(radii) else np.zeros((0, 3))
+
+
+def _current_only(ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+    return circles

@@ -19,9 +19,7 @@ from planner.config import RegionConfig
 from planner.observation import EgoObservation
 from planner.polynomial import TrajectoryBasis
 from planner.prediction import predict_peers
-from planner.safe_region import path_anchors, safe_polytopes, segment_polytopes
-
-BOX_FACES = 4  # the `reach` box around the current position
+from planner.safe_region import face_count, path_anchors, safe_polytopes, segment_polytopes
 
 
 @dataclass(frozen=True)
@@ -57,20 +55,22 @@ class _Hyperplanes:
         self.cfg = config
         self.basis, self.ts = basis, ts
         self.max_obstacles = max_circles if config.obstacle_hyperplanes else 0
-        self.faces = max_peers + self.max_obstacles + BOX_FACES
+        self.faces = face_count(max_peers, self.max_obstacles, config.reach)
         self._no_circles = np.zeros((0, 3))
+        self._anchors = (self._path_anchors
+                         if self.max_obstacles and config.obstacle_normals == "path"
+                         else _no_anchors)
 
     def _predict(self, ego: EgoObservation, times: np.ndarray) -> np.ndarray:
         peers = ego.peers
         return predict_peers(peers.positions, peers.velocities, peers.accelerations, peers.ages,
                              times, model=self.cfg.prediction)
 
-    def _anchors(self, ego: EgoObservation, circles: np.ndarray,
-                 prev: np.ndarray | None) -> np.ndarray | None:
-        """Where each obstacle plane's normal starts ('path': the previous plan's nearest
-        point; None: the reference point)."""
-        if not (self.max_obstacles and self.cfg.obstacle_normals == "path" and len(circles)
-                and prev is not None):
+    def _path_anchors(self, ego: EgoObservation, circles: np.ndarray,
+                      prev: np.ndarray | None) -> np.ndarray | None:
+        """Where each obstacle plane's normal starts: the previous plan's nearest sample (None:
+        the reference point)."""
+        if not len(circles) or prev is None:
             return None
         path = np.vstack((ego.position[None, :], self.basis.evaluate(prev, self.ts)))
         return path_anchors(path, circles[:, :2])
@@ -143,6 +143,10 @@ class BufferedRegions(_Hyperplanes):
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
         return Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
+
+
+def _no_anchors(ego: EgoObservation, circles: np.ndarray, prev: np.ndarray | None) -> None:
+    return None
 
 
 class RegionRows(Protocol):

@@ -43,8 +43,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["MODES", "SafeRegionInfo", "contains", "path_anchors", "safe_polytopes",
-           "segment_polytopes"]
+__all__ = ["MODES", "SafeRegionInfo", "contains", "face_count", "path_anchors",
+           "safe_polytopes", "segment_polytopes"]
 
 MODES = ("supporting", "buffered")
 _BOX = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -93,6 +93,11 @@ def _planes(ref, centers, radii, ok, ego_radius, mode, cur, margin, anchor):
     n = np.where(ok[..., None], n, 0.0)
     off = np.where(ok, off, np.inf)
     return n, off, relaxed, degenerate
+
+
+def face_count(num_peers: int, max_obstacles: int, reach: float | None) -> int:
+    """Faces per polytope of `safe_polytopes`: peers, obstacle slots, the box (if `reach`)."""
+    return num_peers + max_obstacles + (0 if reach is None else len(_BOX))
 
 
 def _anchored(n, off, rel, circles, anchors, ego_radius, ref, cur, margin):
@@ -167,8 +172,8 @@ def safe_polytopes(
     if M > max_obstacles:
         raise ValueError(f"{M} obstacle circles exceed max_obstacles={max_obstacles}")
     cur = None if current is None else np.asarray(current, dtype=np.float64).reshape(2)
-    n_box = 0 if reach is None else 4
-    F = K + max_obstacles + n_box
+    n_box = 0 if reach is None else len(_BOX)
+    F = face_count(K, max_obstacles, reach)
     A = np.zeros((S, F, 2))
     b = np.full((S, F), np.inf)
     relaxed = np.zeros((S, F), dtype=bool)
