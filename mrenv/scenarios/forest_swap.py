@@ -60,8 +60,17 @@ def _radius_range(where: str, name: str, value: Any) -> tuple[float, float]:
     return (float(value[0]), float(value[1]))
 
 
+class BenchmarkDefaults:
+    """Mixin of LSC-DR's scenarios: their `EnvConfig` defaults are `benchmark_env`'s."""
+
+    def env_defaults(self, dt: float) -> dict[str, Any]:
+        defaults = benchmark_env(dt)
+        del defaults["dt"]
+        return defaults
+
+
 @register_scenario
-class ForestSwap(Scenario):
+class ForestSwap(BenchmarkDefaults, Scenario):
     """Robots evenly spaced on a circle of `radius`, each going to the antipodal point, through
     `num_obstacles` random circular trees (radius drawn from `obstacle_radius`) that the robots
     know only through their lidar.
@@ -77,11 +86,6 @@ class ForestSwap(Scenario):
     """
 
     name = "forest_swap"
-
-    def env_defaults(self, dt: float) -> dict[str, Any]:
-        defaults = benchmark_env(dt)
-        del defaults["dt"]
-        return defaults
 
     @dataclass(frozen=True)
     class Options:

@@ -11,7 +11,7 @@ import math
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 
@@ -26,7 +26,7 @@ from mrenv.scenarios.base import (
     timed_path,
     too_many,
 )
-from mrenv.scenarios.forest_swap import benchmark_env
+from mrenv.scenarios.forest_swap import BenchmarkDefaults
 
 Cell = tuple[int, int]
 """A maze cell (column, row); column 0 is the west side, row 0 the south side."""
@@ -160,7 +160,7 @@ class MazeLayout:
 
 
 @register_scenario
-class Maze(Scenario):
+class Maze(BenchmarkDefaults, Scenario):
     """A random perfect maze with an entrance on its west and its east side; half the team
     (the even robots) queues outside the west entrance, half (the odd ones) outside the east
     one, and each robot must reach a slot outside the other entrance.
@@ -185,11 +185,6 @@ class Maze(Scenario):
     """
 
     name = "maze"
-
-    def env_defaults(self, dt: float) -> dict[str, Any]:
-        defaults = benchmark_env(dt)
-        del defaults["dt"]
-        return defaults
 
     @dataclass(frozen=True)
     class Options:
