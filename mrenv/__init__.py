@@ -20,9 +20,9 @@ from mrenv.config import (
     RobotSpec,
     robot_spec,
 )
-from mrenv.env import MultiRobotEnv, RobotState
+from mrenv.env import FLAT_INFO_KEYS, OUTCOME_CODES, MultiRobotEnv, RobotState
 from mrenv.errors import ActionError, ConfigError, MrenvError, ScenarioError
-from mrenv.observation import ObservationLayout
+from mrenv.observation import ObservationLayout, StateLayout
 from mrenv.scenarios import scenario_names
 from mrenv.team import TeamState, base_env
 
@@ -41,7 +41,8 @@ def parallel_env(scenario: str = "intersection", render_mode: str | None = None,
 
 
 def env(scenario: str = "intersection", render_mode: str | None = None, **config: Any):
-    """The AEC form of `parallel_env` (PettingZoo's parallel_to_aec conversion)."""
+    """The AEC form of `parallel_env` (PettingZoo's parallel_to_aec conversion); `state()` and
+    `state_space` pass through to the parallel env's."""
     return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **config))
 
 
@@ -66,4 +67,5 @@ __all__ = [
     "LinkConfig", "MrenvError", "MultiRobotEnv", "ObservationLayout", "Policy", "RandomPolicy",
     "RewardConfig", "RobotSpec", "RobotState", "ScenarioError", "TeamState", "base_env", "env",
     "parallel_env", "robot_spec", "rollout", "scenario_names",
+    "FLAT_INFO_KEYS", "OUTCOME_CODES", "StateLayout",
 ]

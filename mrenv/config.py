@@ -18,6 +18,14 @@ T = TypeVar("T")
 
 RobotModel = Literal["holonomic", "diff_drive"]
 RobotShape = Literal["circle", "box"]
+InfoFormat = Literal["nested", "flat"]
+InactiveActions = Literal["raise", "ignore"]
+INFO_FORMATS: tuple[str, ...] = ("nested", "flat")
+"""`EnvConfig.info_format` values: per-agent infos as nested dicts with strings (the default) or
+as one flat dict of numbers with the same keys at reset and at every step."""
+INACTIVE_ACTIONS: tuple[str, ...] = ("raise", "ignore")
+"""`EnvConfig.inactive_actions` values: an action for a robot that already finished raises
+`ActionError` (the default) or is dropped."""
 
 
 def from_dict(cls: type[T], data: Mapping[str, Any] | T, *, where: str | None = None) -> T:
@@ -252,6 +260,11 @@ class EnvConfig:
     `robot` names the preset (or spec) of every robot; `team` lists one per robot for mixed
     teams and then must have `num_robots` entries. `dt` is the control period (25 Hz default);
     physics runs `substeps` times per control step and must run at 100 Hz or faster.
+
+    For MARL libraries: `info_format="flat"` gives per-agent infos of numbers only, with the same
+    keys at reset and at every step (`mrenv.env.FLAT_INFO_KEYS`); `inactive_actions="ignore"`
+    drops actions for robots that already finished instead of raising `ActionError` (TorchRL,
+    RLlib and others send an action for every agent).
     """
 
     num_robots: int = 4
@@ -267,6 +280,8 @@ class EnvConfig:
     waypoint_tolerance: float = 0.4
     goal_tolerance: float = 0.25
     collision_terminates: bool = False
+    info_format: InfoFormat = "nested"
+    inactive_actions: InactiveActions = "raise"
 
     _nested = {"lidar": LidarConfig, "link": LinkConfig, "reward": RewardConfig}
 
@@ -291,6 +306,13 @@ class EnvConfig:
                "num_waypoints_obs", self.num_waypoints_obs, "an int >= 1")
         check_positive(w, "waypoint_tolerance", self.waypoint_tolerance)
         check_positive(w, "goal_tolerance", self.goal_tolerance)
+        check(isinstance(self.info_format, str) and self.info_format in INFO_FORMATS, w,
+              "info_format", self.info_format,
+              "'nested' (dicts with strings, the default) or 'flat' (numbers only, fixed keys)")
+        check(isinstance(self.inactive_actions, str) and self.inactive_actions in INACTIVE_ACTIONS,
+              w, "inactive_actions", self.inactive_actions,
+              "'raise' (ActionError for a finished robot, the default) or 'ignore' (drop its "
+              "action)")
         for name, cls in self._nested.items():
             check(isinstance(getattr(self, name), cls), w, name, getattr(self, name),
                    f"a {cls.__name__} or a dict of its fields")

@@ -14,14 +14,84 @@ from pettingzoo import ParallelEnv
 
 from mrenv.config import EnvConfig, RobotSpec
 from mrenv.errors import ActionError, ConfigError, MrenvError
-from mrenv.observation import ObservationLayout
-from mrenv.rewards import reward_terms, total_reward
+from mrenv.observation import STATE_ROBOT_FIELDS, ObservationLayout, StateLayout
+from mrenv.rewards import TERMS, reward_terms, total_reward
 from mrenv.robots import TeamDynamics
 from mrenv.scenarios import ScenarioSpec, make_scenario
 from mrenv.sensors import Lidar, PeerLink
 from mrenv.tasks import TaskTracker
 from mrenv.team import TeamState, readonly, readonly_copy
 from mrenv.world import World
+
+OUTCOMES = ("running", "arrived", "collided", "timeout")
+"""Every outcome of a robot; `OUTCOME_CODES` numbers them for `info_format="flat"`."""
+OUTCOME_CODES: dict[str, int] = {name: code for code, name in enumerate(OUTCOMES)}
+"""The int code of each outcome in flat infos: running 0, arrived 1, collided 2, timeout 3."""
+FLAT_INFO_KEYS: tuple[str, ...] = (
+    "time", "outcome", "waypoint_index", "contacts_robot", "contacts_static",
+    *(f"reward_{term}" for term in TERMS),
+)
+"""Keys of every per-agent info with `info_format="flat"`, at reset and at every step: `time`
+(float, s), `outcome` (int, `OUTCOME_CODES`), `waypoint_index` (int), `contacts_robot` and
+`contacts_static` (ints, contacts begun this step) and `reward_<term>` (floats, the reward terms
+of `mrenv.rewards.TERMS`; 0.0 at reset)."""
+
+PROBE_EPISODES = 4
+"""Scenario builds (with their own generators, seeds 0..3) that the observation and state bounds
+are derived from; the env's own generator is not touched."""
+POSITION_MARGIN = 1.0
+"""Metres added on every side of the scenario's extent for the position bounds."""
+NOISE_SIGMAS = 8.0
+"""Standard deviations of the link's position noise added to the peer position bounds."""
+
+
+_PROBE_CACHE: dict[Any, tuple[np.ndarray, np.ndarray, float, float]] = {}
+
+
+def _probe_extent(probe: Any, specs: tuple[RobotSpec, ...]
+                  ) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(xy low, xy high, earliest stamp or 0, latest stamp or 0) over `PROBE_EPISODES` builds
+    of scenario `probe`; cached per scenario type, options and team."""
+    try:
+        key: Any = (type(probe), probe.options, specs)
+        hit = _PROBE_CACHE.get(key)
+    except TypeError:  # options that do not hash (a list value): no caching
+        key, hit = None, None
+    if hit is not None:
+        return hit
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    t_lo, t_hi = 0.0, 0.0
+    for k in range(PROBE_EPISODES):
+        try:
+            spec = probe.build(specs, np.random.default_rng(k))
+        except MrenvError:
+            continue
+        b = spec.bounds
+        pts = np.vstack((spec.starts, *(w[:, :2] for w in spec.waypoints),
+                         [[b[0], b[2]], [b[1], b[3]]]))
+        lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
+        stamps = np.concatenate([w[:, 2] for w in spec.waypoints])
+        t_lo, t_hi = min(t_lo, float(stamps.min())), max(t_hi, float(stamps.max()))
+    if not np.isfinite(lo).all():
+        lo, hi = np.full(2, -1000.0), np.full(2, 1000.0)
+    out = (lo, hi, t_lo, t_hi)
+    if key is not None:
+        if len(_PROBE_CACHE) >= 256:
+            _PROBE_CACHE.clear()
+        _PROBE_CACHE[key] = out
+    return out
+
+
+class _Bounds(NamedTuple):
+    """Finite bounds of every observed and state quantity (see `MultiRobotEnv._derive_bounds`)."""
+
+    xy_low: np.ndarray  # (2,) positions of robots and waypoints
+    xy_high: np.ndarray
+    speed: float  # |vx|, |vy|
+    accel: float  # |ax|, |ay|
+    omega: float  # |yaw rate|
+    time: float  # episode length max_cycles * dt
+    time_left: tuple[float, float]  # a waypoint's stamp minus the time
 
 
 @dataclass(frozen=True)
@@ -87,7 +157,14 @@ class MultiRobotEnv(ParallelEnv):
 
     **Infos** per agent: `time`, `outcome` ('running', 'arrived', 'collided', 'timeout'),
     `waypoint_index`, `contacts` (robot / static contacts that began this step) and
-    `reward_terms`.
+    `reward_terms`; with `info_format="flat"` numbers only, under `FLAT_INFO_KEYS`.
+
+    **Bounds** the observation space and `state_space` are finite (`_derive_bounds`) and every
+    observation and state lies inside them.
+
+    **State** `state()` is the team's ground truth as one flat float32 vector (`state_layout`,
+    `state_space`) for centralised critics: the time, then per robot position, velocity,
+    heading, current waypoint and its time left, active flag; finished robots are zero rows.
 
     **Ground truth** for evaluation and drawing: `team_state()` (a read-only `TeamState`:
     kinematics, sizes, contacts, outcomes and waypoint progress of every robot), also through
@@ -166,7 +243,17 @@ class MultiRobotEnv(ParallelEnv):
             self.dynamics.max_accel, self.dynamics.max_omega,
         ))
         self._circle_robot = np.array([s.shape == "circle" for s in self.specs])
+        self._flat_info = cfg.info_format == "flat"
+        self._ignore_inactive = cfg.inactive_actions == "ignore"
+        self._bounds = self._derive_bounds(make_scenario(scenario, scen_dict))
         self._obs_space = self._make_obs_space()
+        # clip limits: the float32 bounds as float64, so a clipped value casts to within them
+        self._obs_low = self._obs_space.low.astype(np.float64)
+        self._obs_high = self._obs_space.high.astype(np.float64)
+        self.state_layout = StateLayout(self.n)
+        self.state_space = self._make_state_space()
+        self._state_low = self.state_space.low.astype(np.float64)
+        self._state_high = self.state_space.high.astype(np.float64)
         sl = self.layout.slices
         self._obs_template = np.zeros((self.n, self.layout.size))
         self._obs_template[:, sl["body"]] = np.column_stack((self._extent, self._is_box,
@@ -180,16 +267,93 @@ class MultiRobotEnv(ParallelEnv):
         self._seed_used: int | None = None
 
     # --- spaces -------------------------------------------------------------------------------
+    def _derive_bounds(self, probe: Any) -> _Bounds:
+        """Finite bounds from the scenario's extent, the robots' limits and the episode length.
+
+        - positions (robots, waypoints, peers): the scenario's `bounds` (and every start and
+          waypoint) over `PROBE_EPISODES` builds of a fresh copy of the scenario, plus
+          `POSITION_MARGIN` on every side; 0 always inside;
+        - velocity components: twice the team's largest `max_speed` (inelastic contacts do not
+          push a body past the fastest one); acceleration: the largest change of such a velocity
+          in one step, `2 * speed / dt`;
+        - yaw rate: the largest `max_omega`, and for a diff-drive robot its `max_omega` plus
+          `2 * speed / k` (k its radius of gyration: what one contact impulse can add); holonomic
+          robots never turn;
+        - times (time, lidar and peer ages): `[0, max_cycles * dt]`; a waypoint's time left:
+          from `-max_cycles * dt` (below the earliest stamp seen when that is negative) to twice
+          the later of the latest stamp seen and the episode length.
+
+        Probe builds that raise `MrenvError` are skipped (a scenario that cannot hold the team
+        still raises at `reset`); when none succeeds the extent is +-1000 m.
+        """
+        cfg = self.config
+        lo, hi, t_lo, t_hi = _probe_extent(probe, self.specs)
+        horizon = cfg.max_cycles * cfg.dt
+        speed = 2.0 * float(self.dynamics.max_speed.max())
+        omega = float(self.dynamics.max_omega.max())
+        for s in self.specs:
+            if s.model == "diff_drive":
+                k2 = (s.length**2 + s.width**2) / 12.0 if s.shape == "box" else 0.5 * s.radius**2
+                omega = max(omega, s.max_omega + 2.0 * speed / np.sqrt(k2))
+        return _Bounds(
+            xy_low=np.minimum(lo - POSITION_MARGIN, 0.0),
+            xy_high=np.maximum(hi + POSITION_MARGIN, 0.0),
+            speed=speed,
+            accel=2.0 * speed / cfg.dt,
+            omega=float(omega),
+            time=horizon,
+            time_left=(t_lo - horizon, 2.0 * max(t_hi, horizon)),
+        )
+
     def _make_obs_space(self) -> gymnasium.spaces.Box:
-        lay = self.layout
-        low = np.full(lay.size, -np.inf, dtype=np.float32)
-        high = np.full(lay.size, np.inf, dtype=np.float32)
-        lid = lay.slices["lidar"]
-        low[lid], high[lid] = 0.0, lay.lidar_range
-        low[lay.slices["lidar_age"]] = 0.0
-        low[lay.slices["time"]] = 0.0
-        low[lay.slices["heading"]], high[lay.slices["heading"]] = -1.0, 1.0
-        return gymnasium.spaces.Box(low, high, dtype=np.float32)
+        """Finite bounds per field (`_derive_bounds`); zero padding is inside them too."""
+        lay, b = self.layout, self._bounds
+        low, high = np.zeros(lay.size), np.zeros(lay.size)
+
+        def put(name: str, lo: Any, hi: Any) -> None:
+            shape = lay.shape_of(name)
+            low[lay.slices[name]] = np.broadcast_to(lo, shape).ravel()
+            high[lay.slices[name]] = np.broadcast_to(hi, shape).ravel()
+
+        ext, rad = self._extent.max(axis=0), float(self._radius.max())
+        dyn = self.dynamics
+        t, v, a = b.time, b.speed, b.accel
+        put("time", 0.0, t)
+        put("position", b.xy_low, b.xy_high)
+        put("velocity", -v, v)
+        put("acceleration", -a, a)
+        put("heading", -1.0, 1.0)
+        put("omega", -b.omega, b.omega)
+        put("body", 0.0, [ext[0], ext[1], 1.0, rad])
+        put("limits", 0.0, [1.0, dyn.max_speed.max(), dyn.max_accel.max(), dyn.max_omega.max()])
+        tl_lo, tl_hi = b.time_left
+        put("waypoints", [b.xy_low[0], b.xy_low[1], tl_lo, 0.0],
+            [b.xy_high[0], b.xy_high[1], tl_hi, 1.0])
+        put("lidar", 0.0, lay.lidar_range)
+        put("lidar_age", 0.0, t)
+        noise = NOISE_SIGMAS * self.config.link.noise_std
+        pv = v + 0.1 * noise
+        put("peers",
+            [0.0, b.xy_low[0] - noise, b.xy_low[1] - noise, -pv, -pv, -a, -a, 0.0, 0.0, 0.0, 0.0],
+            [1.0, b.xy_high[0] + noise, b.xy_high[1] + noise, pv, pv, a, a, ext[0], ext[1], 1.0,
+             t])
+        return gymnasium.spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                    dtype=np.float32)
+
+    def _make_state_space(self) -> gymnasium.spaces.Box:
+        """Bounds of `state()`: the observation's bounds of the same quantities."""
+        b = self._bounds
+        tl_lo, tl_hi = b.time_left
+        v = b.speed
+        row_lo = [b.xy_low[0], b.xy_low[1], -v, -v, -1.0, -1.0, b.xy_low[0], b.xy_low[1], tl_lo,
+                  0.0]
+        row_hi = [b.xy_high[0], b.xy_high[1], v, v, 1.0, 1.0, b.xy_high[0], b.xy_high[1], tl_hi,
+                  1.0]
+        assert len(row_lo) == len(STATE_ROBOT_FIELDS)
+        low = np.concatenate(([0.0], np.tile(row_lo, self.n)))
+        high = np.concatenate(([b.time], np.tile(row_hi, self.n)))
+        return gymnasium.spaces.Box(low.astype(np.float32), high.astype(np.float32),
+                                    dtype=np.float32)
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         return self._obs_space
@@ -254,6 +418,9 @@ class MultiRobotEnv(ParallelEnv):
             raise ActionError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
+        if self._ignore_inactive and not self.active.all():  # drop finished robots' actions
+            actions = {agent: act for agent, act in actions.items()
+                       if agent not in self.agent_index or self.active[self.agent_index[agent]]}
         idx = [self.agent_index.get(agent, -1) for agent in actions]
         out = np.zeros((self.n, 2))
         if idx and min(idx) >= 0 and self.active[idx].all():
@@ -465,11 +632,26 @@ class MultiRobotEnv(ParallelEnv):
         o[:, sl["lidar"]] = self.scan
         o[:, sl["lidar_age"]] = self.time - self.scan_time
         o[:, sl["peers"]] = self.link.rows(self.time, self.pos).reshape(n, -1)
+        # inside the observation space by construction, up to the link noise's Gaussian tails
+        # and a robot pushed through a wall
+        np.maximum(o, self._obs_low, out=o)
+        np.minimum(o, self._obs_high, out=o)
         o32 = o.astype(np.float32)
         return {self.possible_agents[i]: o32[i] for i in idx}
 
     def _info(self, i: int, terms: dict[str, list[float]] | None, robot_c: int = 0,
               static_c: int = 0) -> dict[str, Any]:
+        if self._flat_info:
+            info: dict[str, Any] = {
+                "time": float(self.time),
+                "outcome": OUTCOME_CODES[self.outcome[i]],
+                "waypoint_index": int(self.tasks.index[i]),
+                "contacts_robot": int(robot_c),
+                "contacts_static": int(static_c),
+            }
+            for term in TERMS:
+                info[f"reward_{term}"] = 0.0 if terms is None else float(terms[term][i])
+            return info
         return {
             "time": self.time,
             "outcome": self.outcome[i],
@@ -521,6 +703,27 @@ class MultiRobotEnv(ParallelEnv):
             arrival=readonly_copy(tk.arrival),
             lateness=readonly(tk.arrival - tk.points[..., 2]),
         )
+
+    def state(self) -> np.ndarray:
+        """Ground truth of the team as one flat float32 vector inside `state_space` (for
+        centralised critics; `state_layout.unpack` names it): the time, then per robot
+        `STATE_ROBOT_FIELDS` (position, velocity, cos / sin heading, current waypoint x, y and
+        the time left to its stamp, active 1.0); a finished robot's row is zeros."""
+        if not hasattr(self, "tasks"):
+            raise MrenvError("state() called before reset(); call reset() first")
+        rows = np.zeros((self.n, len(STATE_ROBOT_FIELDS)))
+        rows[:, 0:2] = self.pos
+        rows[:, 2:4] = self.vel
+        rows[:, 4] = np.cos(self.heading)
+        rows[:, 5] = np.sin(self.heading)
+        target = self.tasks.target()
+        rows[:, 6:8] = target[:, 0:2]
+        rows[:, 8] = target[:, 2] - self.time
+        rows[:, 9] = 1.0
+        rows[~self.active] = 0.0
+        out = np.concatenate(([self.time], rows.ravel()))
+        np.clip(out, self._state_low, self._state_high, out=out)
+        return out.astype(np.float32)
 
     def waypoints(self, agent: str) -> np.ndarray:
         """The full (W, 3) waypoints x, y, t of an agent (the observation shows the next few)."""

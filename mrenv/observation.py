@@ -123,3 +123,32 @@ class ObservationLayout:
         """Waypoint rows as named columns (each (..., K_w))."""
         rows = self.unpack(obs)["waypoints"]
         return {name: rows[..., i] for i, name in enumerate(WAYPOINT_FIELDS)}
+
+
+STATE_ROBOT_FIELDS = ("px", "py", "vx", "vy", "cos", "sin", "wx", "wy", "time_left", "active")
+"""Columns of one robot's row of `env.state()`: position, velocity, heading (cos, sin), current
+waypoint (x, y) and the time left to its stamp (s, negative when late), active (1.0 or 0.0)."""
+STATE_ROBOT_COLS = {name: i for i, name in enumerate(STATE_ROBOT_FIELDS)}
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Layout of the flat float32 `env.state()`: the episode time, then one row of
+    `STATE_ROBOT_FIELDS` per robot in `possible_agents` order. A finished robot's row is zeros
+    (so its `active` column is 0)."""
+
+    num_robots: int
+    size: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "size", 1 + self.num_robots * len(STATE_ROBOT_FIELDS))
+
+    def unpack(self, state: np.ndarray) -> dict[str, np.ndarray]:
+        """`time` (...,) and `robots` (..., N, len(STATE_ROBOT_FIELDS)) views into `state`."""
+        state = np.asarray(state)
+        if state.shape[-1] != self.size:
+            raise ValueError(f"state has last dimension {state.shape[-1]}, layout expects "
+                             f"{self.size}")
+        lead = state.shape[:-1]
+        return {"time": state[..., 0],
+                "robots": state[..., 1:].reshape(*lead, self.num_robots, len(STATE_ROBOT_FIELDS))}
