@@ -7,15 +7,22 @@ robot's observation. `rollout` drives one episode with one policy per agent and 
 Punctuality (the waypoints' timestamps are the task): a waypoint is *on time* when it is reached
 no later than its stamp + `ON_TIME_TOLERANCE` (early counts as on time; never reached counts as
 not on time); `punctuality` turns a lateness array into the rate and the lateness statistics.
+
+Recordings (`EpisodeResult.save` / `load`, `save_recording` / `load_recording`) are data-only:
+one .npz of numpy arrays plus a JSON entry, versioned (`RECORDING_VERSION`), read with
+`allow_pickle=False`; pickles are refused (`convert_legacy_recording(path, trusted=True)`).
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
+import os
 import pickle
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -89,7 +96,8 @@ class RobotMetrics:
     where not reached). `on_time_rate`, `mean_abs_lateness` and `mean_lateness` are
     `punctuality(lateness, on_time_tolerance)` with the tolerance `rollout` was given (see
     `punctuality`; `punctuality_at` recomputes them at another tolerance). A recording pickled
-    before these fields existed gets them from `lateness` at `ON_TIME_TOLERANCE` when loaded.
+    before these fields existed gets them from `lateness` at `ON_TIME_TOLERANCE` when converted
+    (`convert_legacy_recording`).
     """
 
     agent: str
@@ -200,17 +208,13 @@ class EpisodeResult:
         return d
 
     def save(self, path: str | Path) -> Path:
-        """Pickle the result with its frames (re-render with `mrenv.rollout.render_recording`)."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path, "wb") as fh:
-            pickle.dump(self, fh)
-        return path
+        """Write the result with its frames as a data-only recording (see `save_recording`)."""
+        return save_recording(self, path)
 
     @staticmethod
     def load(path: str | Path) -> EpisodeResult:
-        with open(path, "rb") as fh:
-            return pickle.load(fh)
+        """Read a recording written by `save` (see `load_recording`; pickles are refused)."""
+        return load_recording(path)
 
 
 def _pairwise_gap(pos: np.ndarray, radius: np.ndarray, active: np.ndarray) -> np.ndarray:
@@ -353,3 +357,264 @@ def render_recording(result: EpisodeResult | str | Path, path: str | Path | None
     if path is not None:
         write_video(frames, path, fps=max(1, fps // every))
     return frames
+
+
+# --- recordings: one data-only .npz (numpy arrays + a JSON entry), never a pickle -------------
+
+RECORDING_FORMAT = "mrenv-recording"
+RECORDING_VERSION = 1
+"""Version of the recording layout that `save_recording` writes and `load_recording` reads."""
+
+_ZIP_MAGIC = b"PK\x03\x04"
+_CONVERT_HINT = (
+    "recordings are data-only now (an .npz of numpy arrays and JSON, read without unpickling); "
+    "an old pickled recording that you trust (unpickling runs whatever code the file names) "
+    "converts with mrenv.rollout.convert_legacy_recording(path, trusted=True)")
+
+
+class RecordingError(ValueError):
+    """A file that `load_recording` will not read: not a recording, damaged, a version this
+    mrenv does not know, or (`LegacyRecordingError`) an old pickle."""
+
+
+class LegacyRecordingError(RecordingError):
+    """An old pickled recording: refused (see `convert_legacy_recording`)."""
+
+
+class _Writer:
+    """Encodes plain data as JSON with the numpy arrays set aside (equal arrays stored once)."""
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, np.ndarray] = {}
+        self._by_content: dict[tuple, str] = {}
+
+    def array(self, a: np.ndarray, where: str) -> str:
+        if a.dtype.hasobject:
+            raise RecordingError(f"save: {where} is an object array ({a.dtype}); recordings "
+                                 "hold plain data only")
+        raw = a.tobytes()
+        key = (a.dtype.str, a.shape, hashlib.sha256(raw).digest())
+        name = self._by_content.get(key)
+        if name is None or self.arrays[name].tobytes() != raw:
+            name = f"a{len(self.arrays)}"
+            self.arrays[name] = a
+            self._by_content[key] = name
+        return name
+
+    def enc(self, v: Any, where: str) -> Any:
+        from mrenv.render import Snapshot
+
+        if isinstance(v, np.ndarray):
+            return {"t": "array", "a": self.array(v, where)}
+        if isinstance(v, np.generic):  # before float: np.float64 is a float
+            return {"t": "scalar", "a": self.array(np.asarray(v), where)}
+        if v is None or type(v) in (bool, int, float, str):
+            return v
+        if type(v) is list:
+            return [self.enc(x, f"{where}[{i}]") for i, x in enumerate(v)]
+        if type(v) is tuple:
+            return {"t": "tuple", "v": [self.enc(x, f"{where}[{i}]") for i, x in enumerate(v)]}
+        if type(v) is dict:
+            bad = [k for k in v if type(k) is not str]
+            if bad:
+                raise RecordingError(f"save: {where} has keys {bad[:3]} that are not strings; "
+                                     "recordings hold plain data only")
+            return {"t": "dict", "v": {k: self.enc(x, f"{where}[{k!r}]") for k, x in v.items()}}
+        if type(v) is Snapshot:
+            return {"t": "Snapshot",
+                    "v": {f.name: self.enc(getattr(v, f.name), f"{where}.{f.name}")
+                          for f in fields(Snapshot)}}
+        raise RecordingError(
+            f"save: {where} is a {type(v).__module__}.{type(v).__qualname__}; recordings hold "
+            "plain data only (None, bool, int, float, str, list, tuple, dict with str keys, "
+            "numpy arrays and scalars, mrenv.render.Snapshot)")
+
+    def column(self, values: list[Any], where: str) -> dict[str, Any]:
+        """One Snapshot field over all frames: stored once when it never changes, stacked when
+        it is an array of one shape and dtype, else frame by frame."""
+        first = values[0]
+        if all(type(v) is np.ndarray and v.dtype == first.dtype and v.shape == first.shape
+               and not v.dtype.hasobject for v in values):
+            raw = first.tobytes()
+            if all(v is first or v.tobytes() == raw for v in values):
+                return {"const": self.enc(first, where)}
+            return {"stack": self.array(np.stack(values), where)}
+        encoded = [self.enc(v, where) for v in values]
+        text = json.dumps(encoded[0])
+        if all(json.dumps(e) == text for e in encoded[1:]):
+            return {"const": encoded[0]}
+        return {"each": encoded}
+
+    def frames(self, frames: list[Any]) -> dict[str, Any]:
+        from mrenv.render import Snapshot
+
+        if frames and all(type(f) is Snapshot for f in frames):
+            return {"t": "snapshots", "count": len(frames),
+                    "columns": {f.name: self.column([getattr(s, f.name) for s in frames],
+                                                    f"frames[].{f.name}")
+                                for f in fields(Snapshot)}}
+        return {"t": "list", "v": [self.enc(x, f"frames[{i}]") for i, x in enumerate(frames)]}
+
+
+class _Reader:
+    """Decodes what `_Writer` wrote, from an open `np.load(..., allow_pickle=False)`."""
+
+    def __init__(self, data: Any) -> None:
+        self.data = data
+        self._cache: dict[str, np.ndarray] = {}
+
+    def array(self, name: str) -> np.ndarray:
+        if name not in self._cache:
+            if type(name) is not str or not name.startswith("a") or name not in self.data.files:
+                raise RecordingError(f"no array {name!r} in the file")
+            self._cache[name] = self.data[name]
+        return self._cache[name]
+
+    def dec(self, x: Any) -> Any:
+        from mrenv.render import Snapshot
+
+        if x is None or type(x) in (bool, int, float, str):
+            return x
+        if type(x) is list:
+            return [self.dec(v) for v in x]
+        if type(x) is not dict:
+            raise RecordingError(f"unexpected {type(x).__name__} in the JSON")
+        tag = x.get("t")
+        if tag == "array":
+            return self.array(x["a"])
+        if tag == "scalar":
+            return self.array(x["a"])[()]
+        if tag == "tuple":
+            return tuple(self.dec(v) for v in x["v"])
+        if tag == "dict":
+            return {str(k): self.dec(v) for k, v in x["v"].items()}
+        if tag == "Snapshot":
+            return Snapshot(**{k: self.dec(v) for k, v in x["v"].items()})
+        raise RecordingError(f"unknown entry type {tag!r} in the JSON")
+
+    def frames(self, x: dict[str, Any]) -> list[Any]:
+        from mrenv.render import Snapshot
+
+        if x["t"] == "list":
+            return [self.dec(v) for v in x["v"]]
+        if x["t"] != "snapshots":
+            raise RecordingError(f"unknown frames layout {x['t']!r}")
+        n = int(x["count"])
+        cols: dict[str, list[Any]] = {}
+        for name, col in x["columns"].items():
+            if "const" in col:
+                v = self.dec(col["const"])
+                cols[name] = [v] * n
+            elif "stack" in col:
+                arr = self.array(col["stack"])
+                if arr.shape[:1] != (n,):
+                    raise RecordingError(f"frames column {name!r} holds {arr.shape[:1]} rows, "
+                                         f"not {n}")
+                cols[name] = [arr[i, ...] for i in range(n)]
+            else:
+                cols[name] = [self.dec(v) for v in col["each"]]
+                if len(cols[name]) != n:
+                    raise RecordingError(f"frames column {name!r} holds {len(cols[name])} "
+                                         f"values, not {n}")
+        return [Snapshot(**{k: v[i] for k, v in cols.items()}) for i in range(n)]
+
+
+def save_recording(result: EpisodeResult, path: str | Path) -> Path:
+    """Write `result` (every field, its robots' metrics and its frames) to `path` as one
+    data-only file: an .npz (zip of .npy arrays, compressed) with a JSON entry `meta` (format,
+    version, the scalars, the robots, the frames' layout) and the arrays it refers to. Nothing in
+    it is pickled; `load_recording` reads it with `allow_pickle=False`. The file is written next
+    to `path` and moved into place, so a reader never sees half of it. `.npz` is the natural
+    suffix; the path is used as given."""
+    path = Path(path)
+    w = _Writer()
+    meta = {
+        "format": RECORDING_FORMAT,
+        "version": RECORDING_VERSION,
+        "result": {f.name: w.enc(getattr(result, f.name), f.name)
+                   for f in fields(EpisodeResult) if f.name not in ("robots", "frames")},
+        "robots": [{f.name: w.enc(getattr(r, f.name), f"robots[{i}].{f.name}")
+                    for f in fields(RobotMetrics)} for i, r in enumerate(result.robots)],
+        "frames": w.frames(list(result.frames)),
+    }
+    text = json.dumps(meta, allow_nan=True)
+    arrays = {"meta": np.frombuffer(text.encode("utf-8"), dtype=np.uint8), **w.arrays}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def load_recording(path: str | Path) -> EpisodeResult:
+    """Read a recording written by `save_recording` (with `allow_pickle=False`: nothing in the
+    file can run code). Raises `LegacyRecordingError` for an old pickled recording (it is never
+    unpickled; see `convert_legacy_recording`) and `RecordingError` for anything else that is
+    not a recording this mrenv reads: a damaged or truncated file, another format, or a format
+    version other than `RECORDING_VERSION`."""
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+    if head[:4] != _ZIP_MAGIC:
+        if head[:1] == b"\x80" or path.suffix.lower() in (".pkl", ".pickle"):
+            raise LegacyRecordingError(f"{path}: a pickle, refused (not unpickled); "
+                                       + _CONVERT_HINT)
+        what = "empty" if not head else f"first bytes {head!r}"
+        raise RecordingError(f"{path}: not an mrenv recording ({what}; a recording is an .npz "
+                             "written by EpisodeResult.save): truncated, garbage or another "
+                             "format")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if "meta" not in data.files:
+                raise RecordingError("no 'meta' entry: not written by EpisodeResult.save")
+            raw = data["meta"]
+            if raw.dtype != np.uint8 or raw.ndim != 1:
+                raise RecordingError(f"'meta' is {raw.dtype} {raw.shape}, not JSON bytes")
+            meta = json.loads(raw.tobytes().decode("utf-8"))
+            if type(meta) is not dict or meta.get("format") != RECORDING_FORMAT:
+                fmt = meta.get("format") if type(meta) is dict else None
+                raise RecordingError(f"format {fmt!r}, not {RECORDING_FORMAT!r}")
+            version = meta.get("version")
+            if version != RECORDING_VERSION:
+                newer = type(version) is int and version > RECORDING_VERSION
+                raise RecordingError(
+                    f"recording format version {version!r}"
+                    + (", newer than this mrenv" if newer else ", unknown")
+                    + f"; this mrenv reads version {RECORDING_VERSION}"
+                    + ("; upgrade mrenv to read it" if newer else ""))
+            r = _Reader(data)
+            scalars = {k: r.dec(v) for k, v in meta["result"].items()}
+            robots = [RobotMetrics(**{k: r.dec(v) for k, v in rm.items()})
+                      for rm in meta["robots"]]
+            return EpisodeResult(**scalars, robots=robots, frames=r.frames(meta["frames"]))
+    except RecordingError as exc:
+        raise type(exc)(f"{path}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - any failure to parse the file is this one error
+        if "allow_pickle" in str(exc):
+            raise LegacyRecordingError(f"{path}: holds pickled object arrays, refused (not "
+                                       "unpickled); " + _CONVERT_HINT) from exc
+        raise RecordingError(f"{path}: not a readable mrenv recording, damaged or truncated "
+                             f"({type(exc).__name__}: {exc})") from exc
+
+
+def convert_legacy_recording(path: str | Path, out: str | Path | None = None, *,
+                             trusted: bool = False) -> Path:
+    """Rewrite an old pickled recording (`EpisodeResult.save` before the data-only format) as a
+    data-only one at `out` (default: `path` with the suffix `.npz`); returns `out`.
+
+    Unpickling runs whatever code the file names, so this needs `trusted=True`: only for a file
+    you made yourself or otherwise trust. Recordings from before the punctuality fields get
+    them from `lateness` at `ON_TIME_TOLERANCE` (and that tolerance)."""
+    path = Path(path)
+    if trusted is not True:
+        raise ValueError(f"convert_legacy_recording({str(path)!r}): unpickling runs whatever "
+                         "code the file names; pass trusted=True if you trust this file")
+    with open(path, "rb") as fh:
+        obj = pickle.load(fh)  # noqa: S301 - trusted=True was given
+    if not isinstance(obj, EpisodeResult):
+        raise RecordingError(f"{path}: holds a {type(obj).__name__}, not an EpisodeResult")
+    return save_recording(obj, path.with_suffix(".npz") if out is None else out)

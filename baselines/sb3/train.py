@@ -8,8 +8,12 @@ Hyperparameters and the training env's settings (reward weights, `collision_term
 `model.zip` (the checkpoint), `config.yml` (arguments, resolved hyperparameters, env and feature
 settings, versions, wall time, the command), `monitor.csv` (one row per robot episode) and
 `learning_curve.png` (episode return and success rate over training steps), `actor.npz` (the
-actor in numpy, for torch-free loading); with
+actor in numpy, for torch-free loading), `checksums.json` (sha256 of `model.zip` and
+`actor.npz`, checked by `baselines.sb3.policy` on every load); with
 `--eval-episodes N` also `eval.json` (success rate on the default task, seeds 0..N-1).
+
+`--init-from` reads only the zip's weights (SB3 `set_parameters` skips the cloudpickled `data`
+entry and reads the `.pth` files with torch's weights-only loader), so it needs no trust flag.
 """
 
 from __future__ import annotations
@@ -40,7 +44,7 @@ class TrainArgs:
     timesteps: int = 1_000_000
     out: str = "baselines/sb3/checkpoints/intersection_4"
     seed: int = 0
-    init_from: str = ""  # a model.zip to start from (e.g. the 4-robot checkpoint)
+    init_from: str = ""  # a model.zip to start from (e.g. the 4-robot checkpoint); weights only
     hyperparams: str = str(HYPERPARAMS)
     copies: int = 0  # 0: from the YAML
     threads: int = 1  # torch threads
@@ -241,15 +245,18 @@ def plot_learning_curve(monitor_csv: str | Path, png: str | Path, title: str = "
     return png
 
 
-def evaluate(model_path: str | Path, scenario: str, robots: int, seeds: list[int]) -> dict:
-    """Success rate of the checkpoint on the default task of `scenario` with `robots` robots."""
+def evaluate(model_path: str | Path, scenario: str, robots: int, seeds: list[int],
+             trusted: bool = False) -> dict:
+    """Success rate of the checkpoint on the default task of `scenario` with `robots` robots
+    (`trusted`: see `baselines.sb3.policy.load_checkpoint`)."""
     import mrenv
     from baselines.sb3.policy import SB3Policy
 
     env = mrenv.parallel_env(scenario, num_robots=robots)
     rates = []
     for s in seeds:
-        pol = {a: SB3Policy(a, model_path, env.layout) for a in env.possible_agents}
+        pol = {a: SB3Policy(a, model_path, env.layout, trusted=trusted)
+               for a in env.possible_agents}
         rates.append(mrenv.rollout(env, pol, seed=s).success_rate)
     return {"seeds": seeds, "success_rate": float(np.mean(rates)),
             "per_seed": [float(r) for r in rates]}
@@ -273,6 +280,9 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
     copies = args.copies or int(hp.get("copies", 1))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    from baselines.sb3.policy import MANIFEST
+
+    (out / MANIFEST).unlink(missing_ok=True)  # stale until the new files are written
     monitor = out / "monitor.csv"
     venv = make_vec_env(args.scenario, args.robots, hp.get("env", {}), copies,
                         hp.get("features", {}), monitor_file=monitor)
@@ -324,14 +334,16 @@ def train(args: TrainArgs, command: str | None = None) -> Path:
         config["selection"] = {"seeds": f"{VALIDATION_SEED}..{last}", "kept": best,
                                "history": selection}
     _write_yaml(out / "config.yml", config)
-    from baselines.sb3.policy import _load, export_actor
+    from baselines.sb3.policy import _load, export_actor, write_manifest
 
-    export_actor(model_path)
+    export_actor(model_path, trusted=True)  # the zip this run just wrote
+    write_manifest(out)
     _load.cache_clear()
     plot_learning_curve(monitor, out / "learning_curve.png",
                         title=f"{algo.upper()} {args.scenario}, {args.robots} robots")
     if args.eval_episodes > 0:
-        result = evaluate(model_path, args.scenario, args.robots, list(range(args.eval_episodes)))
+        result = evaluate(model_path, args.scenario, args.robots, list(range(args.eval_episodes)),
+                          trusted=True)
         (out / "eval.json").write_text(json.dumps(result, indent=2))
         config["eval"] = {"success_rate": result["success_rate"], "seeds": result["seeds"]}
         _write_yaml(out / "config.yml", config)

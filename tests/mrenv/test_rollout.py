@@ -12,9 +12,11 @@ import mrenv
 from mrenv.rollout import (
     ON_TIME_TOLERANCE,
     EpisodeResult,
+    LegacyRecordingError,
     Policy,
     RandomPolicy,
     RobotMetrics,
+    convert_legacy_recording,
     punctuality,
 )
 from tests.mrenv.policies import GoalSeeker, drive, seekers
@@ -274,17 +276,21 @@ def test_cruising_robot_arrives_when_the_geometry_says():
 def test_saved_result_round_trips_with_punctuality(tmp_path):
     env = mrenv.parallel_env("circle_swap", num_robots=2, max_cycles=200)
     result = mrenv.rollout(env, seekers(env, detour=0.8), seed=3, on_time_tolerance=0.25)
-    loaded = EpisodeResult.load(result.save(tmp_path / "ep.pkl"))
+    loaded = EpisodeResult.load(result.save(tmp_path / "ep.npz"))
     assert loaded.on_time_tolerance == 0.25
     assert loaded.summary() == pytest.approx(result.summary(), nan_ok=True)
     assert loaded.robots == result.robots
-    # a recording pickled before the punctuality fields existed: they come back from lateness
-    old = EpisodeResult.load(result.save(tmp_path / "old.pkl"))
+    # a recording pickled before the punctuality fields existed: refused by load (pickles are
+    # never read), converted when trusted, with the fields filled from lateness
+    old = pickle.loads(pickle.dumps(result))
     del old.__dict__["on_time_tolerance"]
     for r in old.robots:
         for k in RobotMetrics.PUNCTUALITY_FIELDS:
             del r.__dict__[k]
-    again = pickle.loads(pickle.dumps(old))
+    (tmp_path / "old.pkl").write_bytes(pickle.dumps(old))
+    with pytest.raises(LegacyRecordingError, match="convert_legacy_recording"):
+        EpisodeResult.load(tmp_path / "old.pkl")
+    again = EpisodeResult.load(convert_legacy_recording(tmp_path / "old.pkl", trusted=True))
     assert again.on_time_tolerance == ON_TIME_TOLERANCE
     for r, ref in zip(again.robots, result.robots):
         for k, v in punctuality(ref.lateness, ON_TIME_TOLERANCE).items():
