@@ -95,7 +95,7 @@ def test_rollout_record_save_load_render(tmp_path):
                              lidar={"num_rays": 16})
     result = mrenv.rollout(env, seekers(env, detour=0.8), seed=0, record=True)
     assert len(result.frames) == result.steps + 1 == 26
-    path = result.save(tmp_path / "ep.pkl")
+    path = result.save(tmp_path / "ep.npz")
     loaded = EpisodeResult.load(path)
     assert loaded.steps == result.steps and len(loaded.frames) == len(result.frames)
     assert loaded.summary() == pytest.approx(result.summary(), nan_ok=True)
