@@ -42,6 +42,12 @@ VARIANTS: dict[str, dict] = {  # name -> PlannerConfig.replace(...) sections
     "right-hand rule, never left": {"deadlock": {"wall_aware": False}},
     "measured acceleration": {"trajectory": {"initial_acceleration": "measured"}},
     "proxsuite backend": {"solver": {"backend": "proxsuite"}},
+    "paper's target rule": {"waypoints": {"target": "beyond_horizon"}},
+    "wall planes from the robot": {"regions": {"obstacle_normals": "position"}},
+    "1 mm overlap margin": {"regions": {"overlap_margin": 1e-3}},
+    "no obstacle memory": {"perception": {"memory": 0.0}},
+    "right-hand rule of before": {"deadlock": {"time": 1.0, "angle": 0.8,
+                                               "waypoints_while_escaping": True}},
 }
 FINE_STEP = 0.01
 
