@@ -16,25 +16,18 @@ from planner.observation import EgoObservation
 from planner.perception import scan_to_circles
 
 
-class LidarObstacles:
-    """Lidar -> obstacle circles (M, 3) of (x, y, r), heard peers removed."""
+class CircleMemory:
+    """Circles the scan no longer shows, kept for `memory` s (`PerceptionConfig`)."""
 
-    def __init__(self, config: PerceptionConfig, ray_angles: Sequence[float],
-                 lidar_range: float) -> None:
+    def __init__(self, config: PerceptionConfig) -> None:
         self.cfg = config
-        self.ray_angles = np.asarray(ray_angles)
-        self.lidar_range = float(lidar_range)
-        self._merge = self._remember if config.memory > 0.0 else _current_only
         self.reset()
 
     def reset(self) -> None:
         self._kept = np.zeros((0, 3))  # the last cycle's circles and when each was last seen
         self._kept_time = np.zeros(0)
 
-    def __call__(self, ego: EgoObservation) -> np.ndarray:
-        return self._merge(ego, self._scan(ego))
-
-    def _remember(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+    def __call__(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
         """The scan's circles and the last cycle's circles seen within `memory` s that no
         current circle covers and no heard peer stands on, the nearest `max_circles` (only
         keeping near ones saved 30 us a cycle but let robots touch door jambs)."""
@@ -63,6 +56,35 @@ class LidarObstacles:
         self._kept, self._kept_time = merged, times
         return merged
 
+
+class NoMemory:
+    """The scan's circles alone (`memory = 0`)."""
+
+    def __call__(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+        return circles
+
+    def reset(self) -> None:
+        pass
+
+
+class LidarObstacles:
+    """Lidar -> obstacle circles (M, 3) of (x, y, r), heard peers removed."""
+
+    def __init__(self, config: PerceptionConfig, ray_angles: Sequence[float],
+                 lidar_range: float) -> None:
+        self.cfg = config
+        self.ray_angles = np.asarray(ray_angles)
+        self.lidar_range = float(lidar_range)
+        # a component, not a bound method kept on self: that would be a reference cycle
+        self.memory: CircleMemory | NoMemory = (CircleMemory(config) if config.memory > 0.0
+                                                else NoMemory())
+
+    def reset(self) -> None:
+        self.memory.reset()
+
+    def __call__(self, ego: EgoObservation) -> np.ndarray:
+        return self.memory(ego, self._scan(ego))
+
     def _scan(self, ego: EgoObservation) -> np.ndarray:
         cfg, peers = self.cfg, ego.peers
         scan_p, scan_heading = ego.position, ego.heading
@@ -78,6 +100,3 @@ class LidarObstacles:
         )
         return np.column_stack((centers, radii)) if len(radii) else np.zeros((0, 3))
 
-
-def _current_only(ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
-    return circles

@@ -45,6 +45,25 @@ def segment_samples(basis: PiecewiseBezier, ts: np.ndarray) -> np.ndarray:
     return np.abs(ts[None, :] - mids[:, None]).argmin(axis=1)
 
 
+def _no_anchors(ego: EgoObservation, circles: np.ndarray, prev: np.ndarray | None) -> None:
+    return None
+
+
+class PathAnchors:
+    """Where each obstacle plane's normal starts: the previous plan's sample nearest the
+    circle (None without a plan or circles: the reference point)."""
+
+    def __init__(self, basis: TrajectoryBasis, ts: np.ndarray) -> None:
+        self.basis, self.ts = basis, ts
+
+    def __call__(self, ego: EgoObservation, circles: np.ndarray,
+                 prev: np.ndarray | None) -> np.ndarray | None:
+        if not len(circles) or prev is None:
+            return None
+        path = np.vstack((ego.position[None, :], self.basis.evaluate(prev, self.ts)))
+        return path_anchors(path, circles[:, :2])
+
+
 class _Hyperplanes:
     """What every builder shares: sizes, obstacle faces and the call to `safe_polytopes`."""
 
@@ -57,7 +76,7 @@ class _Hyperplanes:
         self.max_obstacles = max_circles if config.obstacle_hyperplanes else 0
         self.faces = face_count(max_peers, self.max_obstacles, config.reach)
         self._no_circles = np.zeros((0, 3))
-        self._anchors = (self._path_anchors
+        self._anchors = (PathAnchors(basis, ts)
                          if self.max_obstacles and config.obstacle_normals == "path"
                          else _no_anchors)
 
@@ -65,15 +84,6 @@ class _Hyperplanes:
         peers = ego.peers
         return predict_peers(peers.positions, peers.velocities, peers.accelerations, peers.ages,
                              times, model=self.cfg.prediction)
-
-    def _path_anchors(self, ego: EgoObservation, circles: np.ndarray,
-                      prev: np.ndarray | None) -> np.ndarray | None:
-        """Where each obstacle plane's normal starts: the previous plan's nearest sample (None:
-        the reference point)."""
-        if not len(circles) or prev is None:
-            return None
-        path = np.vstack((ego.position[None, :], self.basis.evaluate(prev, self.ts)))
-        return path_anchors(path, circles[:, :2])
 
     def _polytopes(self, ego: EgoObservation, ref: np.ndarray, pred: np.ndarray,
                    circles: np.ndarray, prev: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -143,10 +153,6 @@ class BufferedRegions(_Hyperplanes):
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
         return Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
-
-
-def _no_anchors(ego: EgoObservation, circles: np.ndarray, prev: np.ndarray | None) -> None:
-    return None
 
 
 class RegionRows(Protocol):

@@ -128,7 +128,7 @@ class FallbackLadder:
     def __init__(self, config: FallbackConfig, solver: TrajectorySolver, builder: QPBuilder,
                  ts: np.ndarray) -> None:
         self.cfg, self.solver, self.builder, self.ts = config, solver, builder, ts
-        self._previous_is_safe = self.inside if config.check_previous else _always
+        self.check_previous = config.check_previous
 
     def inside(self, coeffs: np.ndarray, regions: Regions) -> bool:
         """Whether a trajectory keeps every sample inside its polytope."""
@@ -144,7 +144,7 @@ class FallbackLadder:
         # observation times are float32, hence the 1e-4 s slack on hold_time
         if prev is not None and prev_time is not None and \
                 ego.time - prev_time <= self.cfg.hold_time + 1e-4 and \
-                self._previous_is_safe(prev, regions):
+                (not self.check_previous or self.inside(prev, regions)):
             return Solution(prev, "previous", (first,))
         relaxed = self.solver.solve(
             self.builder.relaxed(qp, ego, regions, self.cfg.relax_factor), prev)
@@ -152,6 +152,3 @@ class FallbackLadder:
             return Solution(relaxed.coeffs, "relaxed", (first, relaxed))
         return Solution(None, "brake", (first, relaxed))
 
-
-def _always(coeffs: np.ndarray, regions: Regions) -> bool:
-    return True

@@ -627,3 +627,29 @@ def test_obstacle_memory_keeps_what_the_scan_no_longer_shows() -> None:
     assert len(circles(0.4)) == 0  # older than memory
     circles(1.0, seen)
     assert len(circles(1.04, peers=[(1.0, 0.0, 0.0, 0.0)])) == 0  # a peer is there now
+
+
+@pytest.mark.parametrize("cfg_name", ["best", "paper", "bezier", "no_memory"])
+def test_a_planner_leaves_no_reference_cycles(cfg_name: str) -> None:
+    """Planners freed by reference counting alone: a user's loop that makes new ones per
+    episode would otherwise grow until a late full collection (components hold no bound
+    methods of their owners)."""
+    import gc
+
+    cfg = {"best": PlannerConfig(), "paper": PlannerConfig.paper(),
+           "bezier": PlannerConfig().replace(trajectory={"basis": "bezier"}),
+           "no_memory": PlannerConfig().replace(perception={"memory": 0.0})}[cfg_name]
+    layout = standalone_layout()
+    gc.collect()
+    gc.disable()
+    try:
+        planner = QPPlanner("robot_0", layout, cfg)
+        for k in range(3):
+            planner.act(make_obs(layout, time=0.04 * k, peers=[(2.0, 0.5, 0.0, 0.0)]))
+        burger = make_obs(layout)
+        layout.unpack(burger)["limits"][:] = (1.0, 0.22, 2.5, 2.84)  # the diff-drive tracker
+        planner.act(burger)
+        del planner
+        assert gc.collect() == 0
+    finally:
+        gc.enable()
