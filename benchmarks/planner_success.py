@@ -29,7 +29,10 @@ size N a family's geometry holds (e.g. `intersection_10`, `ground_4`), not only 
 - `ground_8`: N turtlebot3_burger (0.22 m/s) on the small intersection (`GROUND_GEOMETRY`: arm
   width 2 m, arm length 2.5 m), `--ground-max-cycles` (default 2500 = 100 s);
 - `forest_swap`, `maze_sparse` (`density='sparse'`), `maze_dense` (`density='dense'`): the
-  scenarios' own defaults (LSC-DR's setting: 10 robots of radius 0.15 m, 1 m/s, 60 s).
+  scenarios' own defaults (LSC-DR's setting: 10 robots of radius 0.15 m, 1 m/s, 60 s);
+- not by default, the paper's own sensors (the reproduction row of the paper preset):
+  `sensors_ground_N` (as `ground_N`) and `sensors_mixed_N` (as `mixed_N`) with Turtlebot3's
+  LDS-01 lidar (360 rays, 3.5 m, 5 Hz) for every robot.
 
 `--list-cells` prints the cells as built (robots, options, episode length).
 
@@ -99,6 +102,9 @@ class Cell:
     ground: bool = False  # episode length from --ground-max-cycles
 
 
+LDS01 = {"num_rays": 360, "range": 3.5, "rate_hz": 5.0}
+
+
 def mixed_team(n: int) -> list[str]:
     """The paper's mixed team: 6 Firefly + 2 Neo at N = 8, else one robot in four a Neo."""
     neo = 2 if n == 8 else n // 4
@@ -113,6 +119,12 @@ FAMILIES = {
     "mixed": lambda n: ("intersection", {"num_robots": n, "team": mixed_team(n)}),
     "ground": lambda n: ("intersection", {"num_robots": n, "robot": "turtlebot3_burger",
                                           **GROUND_GEOMETRY}),
+    # the paper's own sensors: Turtlebot3's LDS-01 (360 rays, 3.5 m, 5 Hz), and the same 5 Hz
+    # 2D slice for the multirotors of the mixed team
+    "sensors_ground": lambda n: ("intersection", {"num_robots": n, "robot": "turtlebot3_burger",
+                                                "lidar": LDS01, **GROUND_GEOMETRY}),
+    "sensors_mixed": lambda n: ("intersection", {"num_robots": n, "team": mixed_team(n),
+                                               "lidar": LDS01}),
 }
 """Families of cells `<family>_<N>` (any N the geometry holds)."""
 
@@ -142,7 +154,7 @@ def make_cell(name: str) -> Cell:
     m = _SIZED.match(name)
     if m and m["family"] in FAMILIES and int(m["n"]) >= 1:
         scenario, kwargs = FAMILIES[m["family"]](int(m["n"]))
-        return Cell(name, scenario, kwargs, ground=m["family"] == "ground")
+        return Cell(name, scenario, kwargs, ground=m["family"] in ("ground", "sensors_ground"))
     raise ValueError(f"unknown cell {name!r}; allowed: {', '.join(FIXED)} or <family>_<N> with "
                      f"family one of {', '.join(FAMILIES)} (default cells: "
                      f"{' '.join(DEFAULT_CELLS)})")
