@@ -12,6 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal, TypeVar
 
+import numpy as np
+
 from mrenv.errors import ConfigError
 
 T = TypeVar("T")
@@ -180,7 +182,9 @@ class LidarConfig:
 
     `rate_hz=None` scans every control step; otherwise the observation holds the last scan and its
     age between scans (the paper's lidar ran at 5 Hz against 25 Hz planning). A ray that hits
-    nothing within `range` returns `range` exactly.
+    nothing within `range` returns `range` exactly. `dropout` is the probability that a ray
+    independently returns no hit (`range`) in a scan, drawn from the env's seeded generator (the
+    one of the range noise); at 0 no random numbers are drawn.
     """
 
     num_rays: int = 64
@@ -188,6 +192,7 @@ class LidarConfig:
     fov: float = 2.0 * math.pi
     rate_hz: float | None = None
     noise_std: float = 0.0
+    dropout: float = 0.0
 
     def __post_init__(self) -> None:
         w = "LidarConfig"
@@ -199,6 +204,8 @@ class LidarConfig:
         if self.rate_hz is not None:
             check_positive(w, "rate_hz", self.rate_hz)
         check_non_negative(w, "noise_std", self.noise_std)
+        check(isinstance(self.dropout, (int, float)) and not isinstance(self.dropout, bool)
+              and 0.0 <= self.dropout < 1.0, w, "dropout", self.dropout, "0 <= dropout < 1")
 
     @classmethod
     def paper(cls) -> LidarConfig:
@@ -213,6 +220,9 @@ class LinkConfig:
     Peers beyond `comm_range` are not heard; the `max_peers` nearest heard ones fill the peer rows.
     `rate_hz=None` sends every step. `latency_s` delays delivery, `dropout` drops each message with
     that probability, `noise_std` adds Gaussian noise to position (and a tenth of it to velocity).
+    The robots listed in `silent` (by index) stop sending altogether from episode time
+    `silent_after` on: their peers forget them at once (as when a robot leaves the episode) and
+    hear nothing more; their own observations are unaffected.
     """
 
     comm_range: float = math.inf
@@ -221,6 +231,8 @@ class LinkConfig:
     latency_s: float = 0.0
     dropout: float = 0.0
     noise_std: float = 0.0
+    silent: tuple[int, ...] = ()
+    silent_after: float = 0.0
 
     def __post_init__(self) -> None:
         w = "LinkConfig"
@@ -234,6 +246,17 @@ class LinkConfig:
         check(isinstance(self.dropout, (int, float)) and 0.0 <= self.dropout < 1.0, w,
                "dropout", self.dropout, "0 <= dropout < 1")
         check_non_negative(w, "noise_std", self.noise_std)
+        if isinstance(self.silent, list):
+            object.__setattr__(self, "silent", tuple(self.silent))
+        check(isinstance(self.silent, tuple) and all(
+            isinstance(i, (int, np.integer)) and not isinstance(i, bool) and i >= 0
+            for i in self.silent), w, "silent", self.silent,
+            "a tuple of robot indices (ints >= 0)")
+        object.__setattr__(self, "silent", tuple(int(i) for i in self.silent))
+        check(isinstance(self.silent_after, (int, float)) and not isinstance(
+            self.silent_after, bool) and math.isfinite(self.silent_after)
+            and self.silent_after >= 0, w, "silent_after", self.silent_after,
+            "a finite number >= 0 (episode time, s)")
 
 
 @dataclass(frozen=True)
@@ -316,6 +339,8 @@ class EnvConfig:
         for name, cls in self._nested.items():
             check(isinstance(getattr(self, name), cls), w, name, getattr(self, name),
                    f"a {cls.__name__} or a dict of its fields")
+        check(all(i < self.num_robots for i in self.link.silent), w, "link.silent",
+              self.link.silent, f"robot indices below num_robots ({self.num_robots})")
 
     def robot_specs(self) -> tuple[RobotSpec, ...]:
         """The spec of each robot, in agent order."""

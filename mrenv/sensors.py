@@ -110,7 +110,8 @@ class Lidar:
         circle_owner: np.ndarray,
         rng: np.random.Generator,
     ) -> np.ndarray:
-        """Ranges (N, num_rays), with range noise, clipped to [0, range]."""
+        """Ranges (N, num_rays), with range noise, clipped to [0, range], and ray dropout (a
+        dropped ray returns `range`, as if it hit nothing)."""
         theta = headings[:, None] + self.angles[None, :]
         cached = self._dirs
         if cached is not None and cached[0].shape == headings.shape and \
@@ -125,6 +126,9 @@ class Lidar:
             hit = ranges < self.cfg.range
             noise = rng.normal(0.0, self.cfg.noise_std, size=ranges.shape)
             ranges = np.where(hit, np.clip(ranges + noise, 0.0, self.cfg.range), ranges)
+        if self.cfg.dropout > 0.0:  # no draw at 0: default episodes stay bit-identical
+            ranges = np.where(rng.random(ranges.shape) < self.cfg.dropout, self.cfg.range,
+                              ranges)
         return ranges
 
 
@@ -151,7 +155,8 @@ class PeerLink:
 
     Every robot keeps the newest delivered message from each peer. A message carries the sender's
     (p, v, a) at its send time, its footprint (length, width, is_box) and the send time; the
-    observation reports its age. Robots that left the episode stop sending and are forgotten.
+    observation reports its age. Robots that left the episode stop sending and are forgotten,
+    and so are the `silent` ones from `silent_after` on.
     """
 
     def __init__(self, cfg: LinkConfig, n: int, extents: np.ndarray, is_box: np.ndarray) -> None:
@@ -160,6 +165,8 @@ class PeerLink:
         self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
         self.extents = extents
         self.is_box = is_box
+        self.silent = np.zeros(n, dtype=bool)
+        self.silent[list(cfg.silent)] = True
         # Default link (every step, unlimited range, no delay, loss or noise): messages are the
         # current states, so the message matrices and the pending queue are skipped.
         self.ideal = (self.period == 0.0 and cfg.latency_s == 0.0 and cfg.dropout == 0.0
@@ -185,8 +192,11 @@ class PeerLink:
         """Send (when due) and deliver (when their latency has passed) messages at `time`."""
         cfg = self.cfg
         n = self.n
+        sending = active  # senders: the active robots less the silent ones once they fall silent
+        if cfg.silent and time >= cfg.silent_after - 1e-9:
+            sending = active & ~self.silent
         if self.ideal:
-            self._now = (time, pos, vel, acc, active)
+            self._now = (time, pos, vel, acc, active, sending)
             return
         if self.period == 0.0 or time - self.last_send >= self.period - 1e-9:
             self.last_send = time
@@ -194,7 +204,7 @@ class PeerLink:
             if cfg.noise_std > 0.0:
                 state[:, 0:2] += rng.normal(0.0, cfg.noise_std, size=(n, 2))
                 state[:, 2:4] += rng.normal(0.0, 0.1 * cfg.noise_std, size=(n, 2))
-            ok = np.broadcast_to(active[None, :] & active[:, None], (n, n)).copy()
+            ok = np.broadcast_to(sending[None, :] & active[:, None], (n, n)).copy()
             np.fill_diagonal(ok, False)
             if math.isfinite(cfg.comm_range):
                 d = np.hypot(pos[:, None, 0] - pos[None, :, 0], pos[:, None, 1] - pos[None, :, 1])
@@ -210,7 +220,7 @@ class PeerLink:
             else:
                 keep.append((sent, state, ok))
         self.pending = keep
-        self.have &= active[None, :]
+        self.have &= sending[None, :]
 
     def rows(self, time: float, pos: np.ndarray) -> np.ndarray:
         """(N, max_peers, len(PEER_FIELDS)) rows: each receiver's nearest heard peers first."""
@@ -219,8 +229,8 @@ class PeerLink:
         kk = min(k, n)
         recv = np.arange(n)[:, None]
         if self.ideal:  # every active robot hears every other one's current state
-            t_sent, p, v, a, active = self._now
-            have = active[None, :] & active[:, None]
+            t_sent, p, v, a, active, sending = self._now
+            have = sending[None, :] & active[:, None]
             np.fill_diagonal(have, False)
             sender = p[None]  # (1, N, 2): the same for every receiver
         else:
