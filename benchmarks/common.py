@@ -10,11 +10,13 @@ import platform
 import shlex
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS_DIR = ROOT / "docs" / "results"
@@ -36,6 +38,18 @@ class Observed:
         action = self.policy.act(observation)
         self.after(self.policy, observation)
         return action
+
+
+def run_episodes(episode: Callable[[Any], dict], tasks: Sequence[Any], workers: int, *,
+                 maxtasksperchild: int | None = 10, **progress: Any) -> list[dict]:
+    """`episode(task)` for every task, in `workers` forked processes (in this one for 1), with
+    a progress bar; rows in completion order."""
+    bar: dict[str, Any] = {"total": len(tasks), "unit": "ep", **progress}
+    if workers <= 1:
+        return [episode(t) for t in tqdm(tasks, **bar)]
+    with get_context("fork").Pool(workers, maxtasksperchild=maxtasksperchild) as pool:
+        rows: Iterable[dict] = pool.imap_unordered(episode, tasks)
+        return list(tqdm(rows, **bar))
 
 
 def outcome(res: Any) -> dict[str, Any]:

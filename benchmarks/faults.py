@@ -14,13 +14,11 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from multiprocessing import get_context
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from common import add_results_args, outcome, save_results  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+from common import add_results_args, outcome, run_episodes, save_results  # noqa: E402
 
 SILENT_AFTER = 5.0
 CASES: dict[str, dict] = {  # name -> extra env options
@@ -61,8 +59,7 @@ def main() -> None:
     tasks = [(c, n, s, args.max_cycles) for n in sorted(args.robots, reverse=True)
              for c in args.cases for s in range(args.seeds)]
     t0 = time.perf_counter()
-    with get_context("fork").Pool(args.workers, maxtasksperchild=10) as pool:
-        rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
+    rows = run_episodes(episode, tasks, args.workers)
     setting = (f"intersection, asctec_firefly, PlannerConfig.best(), seeds 0..{args.seeds - 1}, "
                f"max_cycles {args.max_cycles}; {len(rows)} episodes in "
                f"{time.perf_counter() - t0:.0f} s")

@@ -18,14 +18,12 @@ from __future__ import annotations
 import argparse
 import os
 import time
-from multiprocessing import get_context
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import Observed, add_results_args, outcome, save_results  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+from common import Observed, add_results_args, outcome, run_episodes, save_results  # noqa: E402
 
 VARIANTS: dict[str, dict] = {  # name -> PlannerConfig.replace(...) sections
     "best": {},
@@ -103,8 +101,7 @@ def main() -> None:
     tasks = [(v, n, s, args.max_cycles) for n in sorted(args.robots, reverse=True)
              for v in args.variants for s in range(args.seeds)]
     t0 = time.perf_counter()
-    with get_context("fork").Pool(args.workers, maxtasksperchild=10) as pool:
-        rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
+    rows = run_episodes(episode, tasks, args.workers)
     setting = (f"intersection, asctec_firefly, seeds 0..{args.seeds - 1}, max_cycles "
                f"{args.max_cycles}; {len(rows)} episodes in {time.perf_counter() - t0:.0f} s")
     print(f"\n{setting}")

@@ -67,7 +67,6 @@ import sys
 import time
 import traceback
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
@@ -80,9 +79,9 @@ from common import (  # noqa: E402
     GROUND_GEOMETRY,
     add_results_args,
     markdown_table,
+    run_episodes,
     save_results,
 )
-from tqdm import tqdm  # noqa: E402
 
 POLICIES = ("qp", "qp_paper", "orca")
 POLICY_LEGEND = {"qp": "the QP planner, PlannerConfig.preset('best')",
@@ -415,12 +414,8 @@ def main(argv: list[str] | None = None) -> None:
     cost = {d["cell"]: d["num_robots"] * d["max_cycles"] for d in descs}
     tasks.sort(key=lambda t: -cost[t[0]] * (3 if t[1] == "qp_paper" else 1))
     t0 = time.perf_counter()
-    progress = dict(total=len(tasks), desc="episodes", unit="ep", file=sys.stderr)
-    if args.workers == 1:
-        rows = [episode(t) for t in tqdm(tasks, **progress)]
-    else:
-        with get_context("fork").Pool(args.workers, maxtasksperchild=20) as pool:
-            rows = list(tqdm(pool.imap_unordered(episode, tasks), **progress))
+    rows = run_episodes(episode, tasks, args.workers, maxtasksperchild=20, desc="episodes",
+                        file=sys.stderr)
     wall = time.perf_counter() - t0
     rank = {c: i for i, c in enumerate(order)}
     rows.sort(key=lambda r: (rank[r["cell"]], policies.index(r["policy"]), r["seed"]))

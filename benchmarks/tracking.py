@@ -19,14 +19,19 @@ import argparse
 import itertools
 import os
 import time
-from multiprocessing import get_context
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import GROUND_GEOMETRY, Observed, add_results_args, outcome, save_results  # noqa: E402
-from tqdm import tqdm  # noqa: E402
+from common import (  # noqa: E402
+    GROUND_GEOMETRY,
+    Observed,
+    add_results_args,
+    outcome,
+    run_episodes,
+    save_results,
+)
 
 TRACKERS = ("mpc", "offset")
 
@@ -82,8 +87,7 @@ def main() -> None:
     tasks = [(t, args.preset, args.robot, args.robots, s, args.max_cycles, args.lag)
              for t in TRACKERS for s in range(args.seeds)]
     t0 = time.perf_counter()
-    with get_context("fork").Pool(args.workers) as pool:
-        rows = list(tqdm(pool.imap_unordered(episode, tasks), total=len(tasks), unit="ep"))
+    rows = run_episodes(episode, tasks, args.workers, maxtasksperchild=None)
     setting = (f"intersection {GROUND_GEOMETRY}, {args.robots} x {args.robot}, preset "
                f"{args.preset}, seeds 0..{args.seeds - 1}, max_cycles {args.max_cycles}; "
                f"{time.perf_counter() - t0:.0f} s")
