@@ -252,16 +252,10 @@ def test_actor_npz_with_object_arrays_is_refused(tmp_path):
 
 
 @pytest.mark.slow
-def test_train_script_writes_a_manifest_its_checkpoint_loads_with(tmp_path):
-    import yaml
-
+def test_train_script_writes_a_manifest_its_checkpoint_loads_with(tmp_path, tiny_hyperparams):
     from baselines.sb3 import train as train_mod
 
-    hp = tmp_path / "hp.yml"
-    hp.write_text(yaml.safe_dump({"intersection": {"default": {
-        "copies": 1, "env": {"max_cycles": 40, "collision_terminates": True},
-        "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1,
-                "policy_kwargs": {"net_arch": [16, 16]}}}}}))
+    hp = tiny_hyperparams
     out = tmp_path / "ckpt"
     out.mkdir()
     (out / MANIFEST).write_text('{"sha256": {"model.zip": "stale"}}')  # from an older run

@@ -27,12 +27,8 @@ def test_ppo_smoke_run_2000_steps(tmp_path):
 
 
 @pytest.mark.slow
-def test_train_script_writes_checkpoint_config_and_curve(tmp_path):
-    hp = tmp_path / "hp.yml"
-    hp.write_text(yaml.safe_dump({"intersection": {"default": {
-        "copies": 1, "env": {"max_cycles": 40, "collision_terminates": True},
-        "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 1,
-                "policy_kwargs": {"net_arch": [16, 16]}}}}}))
+def test_train_script_writes_checkpoint_config_and_curve(tmp_path, tiny_hyperparams):
+    hp = tiny_hyperparams
     out = tmp_path / "ckpt"
     train_mod.main(["--robots", "2", "--timesteps", "256", "--out", str(out),
                     "--hyperparams", str(hp), "--eval-episodes", "1"])
