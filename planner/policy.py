@@ -38,11 +38,11 @@ from planner.problem import (
     make_waypoint_term,
 )
 from planner.regions import make_regions
-from planner.solve import FALLBACKS, FallbackLadder, Solution, make_solver
+from planner.solve import FallbackLadder, Solution, make_solver
 from planner.targets import make_deadlock_rule, make_target_rule
 from planner.trackers import HolonomicTracker, brake, make_diff_drive_tracker
 
-__all__ = ["FALLBACKS", "Plan", "PlanStats", "QPPlanner", "halfplanes_polygon", "make_policies"]
+__all__ = ["Plan", "PlanStats", "QPPlanner", "halfplanes_polygon", "make_policies"]
 
 
 @dataclass(frozen=True)
@@ -145,7 +145,6 @@ class QPPlanner:
             region_rows, DerivativeLimits(self.basis, self.ts, traj.limit_norm),
             InitialState(self.basis, traj.initial_acceleration), cfg.regions.safety_margin)
         self.nullspace = NullSpace(self.builder.A_eq)
-        self.nz = self.nullspace.nz
         self.solver = make_solver(cfg.solver, self.nullspace, self.builder.num_rows)
         self.ladder = FallbackLadder(cfg.fallback, self.solver, self.builder, self.ts)
         self.trackers = (HolonomicTracker(self.basis, self.dt, cfg.tracking),

@@ -25,7 +25,6 @@ from planner.regions import Regions
 from planner.row_selection import RowSelectingSolver
 
 Fallback = Literal["none", "previous", "relaxed", "brake"]
-FALLBACKS: tuple[Fallback, ...] = ("none", "previous", "relaxed", "brake")
 
 
 @dataclass(frozen=True)
