@@ -16,7 +16,7 @@ $(BIN)/python:
 # torch first and pinned: an unpinned torch pulled in by SB3 would fetch a CUDA build.
 $(STAMP): pyproject.toml | $(BIN)/python
 	$(BIN)/pip install torch==2.13.0
-	$(BIN)/pip install -e ".[rl,dev,classical]"
+	$(BIN)/pip install -e ".[rl,marl,dev,classical]"
 	touch $(STAMP)
 
 # The main job: QP planner vs PPO vs ORCA vs goal seeking on the intersection (4 and 8 robots).
