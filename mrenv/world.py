@@ -7,6 +7,14 @@ through `pymunk.batch`, one call per substep, so a step costs the same few calls
 Robots are never removed from the space while an episode runs: removing a body reorders
 Chipmunk's body array (swap-remove), which would break the batched layout. A robot that leaves the
 episode has its shape removed and its velocity held at zero instead.
+
+**No reference cycles.** Pymunk ties every body, shape and collision handler to itself through a
+cffi handle (the C object's user data) and each handler to its space; a World would therefore
+live until a full garbage collection, and so would the env that holds it (127 objects and more
+per episode). The contact callbacks are bound methods of a `_ContactRecorder` that holds no
+reference back to the World, so the World is freed by reference counting, and its `close` (run
+by `__del__`, or called directly) takes everything out of the space and drops those handles:
+the whole world is then freed by reference counting alone (tests/mrenv/test_reference_cycles.py).
 """
 
 from __future__ import annotations
@@ -41,6 +49,31 @@ class Contact:
         return self.b < 0
 
 
+_PYMUNK_SELF_HANDLES = ("_data_handle", "_h")
+"""Attributes by which pymunk 7's bodies (`_data_handle`) and shapes (`_h`) keep the cffi handle
+of themselves that their C object's user data points at: each is a reference cycle."""
+
+
+class _ContactRecorder:
+    """The contact callbacks and what they fill: owns no reference to the World or its space
+    (a bound method of the World in the space's handlers would make a cycle of them)."""
+
+    def __init__(self) -> None:
+        self.shape_owner: dict[pymunk.Shape, int] = {}
+        self.new: list[Contact] = []
+
+    def robot_robot(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        s1, s2 = arbiter.shapes
+        a, b = self.shape_owner[s1], self.shape_owner[s2]
+        self.new.append(Contact(min(a, b), max(a, b)))
+
+    def robot_static(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        s1, s2 = arbiter.shapes
+        owner = self.shape_owner.get(s1, self.shape_owner.get(s2))
+        if owner is not None:
+            self.new.append(Contact(owner, -1))
+
+
 class World:
     """Pymunk space holding robots, walls and obstacles, stepped with batched state transfer."""
 
@@ -53,11 +86,12 @@ class World:
         self.bodies: list[pymunk.Body] = []
         self.robot_shapes: list[pymunk.Shape] = []
         self.static_shapes: list[pymunk.Shape] = []
-        self._shape_owner: dict[pymunk.Shape, int] = {}
-        self._new_contacts: list[Contact] = []
         self._removed = np.zeros(len(self.specs), dtype=bool)
-        self.space.on_collision(ROBOT, ROBOT, begin=self._on_robot_robot)
-        self.space.on_collision(ROBOT, STATIC, begin=self._on_robot_static)
+        self._recorder = _ContactRecorder()
+        self._shape_owner = self._recorder.shape_owner
+        self.space.on_collision(ROBOT, ROBOT, begin=self._recorder.robot_robot)
+        self.space.on_collision(ROBOT, STATIC, begin=self._recorder.robot_static)
+        self._closed = False
 
     # --- building -----------------------------------------------------------------------------
     def add_wall(self, a: Sequence[float], b: Sequence[float], radius: float = 0.0) -> None:
@@ -117,21 +151,49 @@ class World:
             raise RuntimeError("pymunk.batch body order differs from insertion order")
 
     # --- contacts -----------------------------------------------------------------------------
-    def _on_robot_robot(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        s1, s2 = arbiter.shapes
-        a, b = self._shape_owner[s1], self._shape_owner[s2]
-        self._new_contacts.append(Contact(min(a, b), max(a, b)))
-
-    def _on_robot_static(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        s1, s2 = arbiter.shapes
-        owner = self._shape_owner.get(s1, self._shape_owner.get(s2))
-        if owner is not None:
-            self._new_contacts.append(Contact(owner, -1))
-
     def pop_contacts(self) -> list[Contact]:
         """Contacts that began since the last call."""
-        out, self._new_contacts = self._new_contacts, []
+        rec = self._recorder
+        out, rec.new = rec.new, []
         return out
+
+    # --- teardown: no reference cycles ---------------------------------------------------------
+    def close(self) -> None:
+        """Empty the space and break pymunk's self-references, so that the space, bodies,
+        shapes and handlers are freed by reference counting once the World is (idempotent;
+        the World cannot be stepped afterwards).
+
+        Every shape and body leaves the space first (Chipmunk calls no callback of ours for
+        that: only `begin` handlers are set, and they are reset to none), so no C object is
+        left that could call back through the handles dropped next: the cffi handles by which
+        pymunk's bodies, shapes and handlers point at themselves, and the handlers' reference to
+        the space. A pymunk without these attributes (another major version) is left as it is.
+        """
+        if getattr(self, "_closed", True):
+            return
+        self._closed = True
+        space = self.space
+        space.remove(*space.shapes, *space.bodies)
+        static = space.static_body
+        for obj in (*self.bodies, *self.robot_shapes, *self.static_shapes, static):
+            for attr in _PYMUNK_SELF_HANDLES:
+                if attr in obj.__dict__:
+                    delattr(obj, attr)
+        handlers = getattr(space, "_handlers", None)
+        if isinstance(handlers, dict):
+            for handler in handlers.values():
+                handler.begin = None
+                handler.__dict__.pop("_userData", None)
+                handler.__dict__.pop("_space", None)
+            handlers.clear()
+        self._recorder.shape_owner.clear()
+        self._recorder.new = []
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # pragma: no cover - interpreter shutdown: modules half torn down
+            pass
 
     # --- state --------------------------------------------------------------------------------
     def read_state(self) -> np.ndarray:
