@@ -2,9 +2,12 @@
 
     python -m baselines.compare --policies qp ppo orca goal_seeking --robots 4 8 --seeds 6
     mrenv-compare --scenarios intersection circle_swap --robots 4 --seeds 3 --backend ray
+    mrenv-compare --backend ray --address auto --seeds 40    # on an existing Ray cluster
 
 Each episode runs in a worker process (or a Ray task with `--backend ray`), is scored by
 `mrenv.rollout`, and the per-episode summaries are aggregated per (policy, scenario, robots).
+With `--backend ray --address auto` (or HOST:PORT) the episodes spread over the nodes of a running
+Ray cluster (every node needs this project installed); without `--address`, a local Ray.
 Writes `results.csv` (one row per episode), `summary.json`, `table.md`, plots (success,
 collisions and on-time rate vs robot count, one episode's trajectories per policy) and a GIF per
 policy to `--out`, and prints the markdown table.
@@ -94,8 +97,14 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def run_jobs(jobs: Sequence[Job], workers: int = 2, backend: str = "process",
-             progress: bool = True) -> list[dict[str, Any]]:
-    """Run the episodes in parallel worker processes ('process') or Ray tasks ('ray')."""
+             progress: bool = True, address: str | None = None) -> list[dict[str, Any]]:
+    """Run the episodes in parallel worker processes ('process') or Ray tasks ('ray').
+
+    With 'ray', an uninitialised Ray joins the cluster at `address` ("auto" or "HOST:PORT";
+    every episode is one task, spread over the cluster's CPUs) or, without `address`, starts a
+    local Ray of `workers` CPUs; an initialised Ray is used as it is."""
+    if address is not None and backend != "ray":
+        raise ValueError(f"address = {address!r} needs backend 'ray', got {backend!r}")
     from tqdm import tqdm
 
     bar = tqdm(total=len(jobs), desc="episodes", disable=not progress, unit="ep")
@@ -106,7 +115,10 @@ def run_jobs(jobs: Sequence[Job], workers: int = 2, backend: str = "process",
         except ImportError as exc:
             raise ImportError("--backend ray needs Ray: pip install 'mrenv[ray]'") from exc
         if not ray.is_initialized():
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            if address is not None:
+                ray.init(address=address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
         remote = ray.remote(run_job)
         pending = [remote.remote(j) for j in jobs]
         while pending:
@@ -287,8 +299,11 @@ def compare(policies: Sequence[str], scenarios: Sequence[str], robots: Sequence[
             seeds: int, out: Path, workers: int = 2, backend: str = "process",
             env_options: dict[str, Any] | None = None, gifs: bool = True,
             plots: bool = True, progress: bool = True,
-            on_time_tolerance: float = ON_TIME_TOLERANCE) -> list[dict[str, Any]]:
+            on_time_tolerance: float = ON_TIME_TOLERANCE,
+            address: str | None = None) -> list[dict[str, Any]]:
     """Run the sweep, write every output file, return the aggregated summary rows.
+
+    `address` (with `backend="ray"`): the Ray cluster to run the episodes on (`run_jobs`).
 
     `on_time_tolerance` (s) is the slack after a waypoint's stamp within which reaching it counts
     as on time (recorded in summary.json's meta)."""
@@ -302,7 +317,7 @@ def compare(policies: Sequence[str], scenarios: Sequence[str], robots: Sequence[
                 and s == scenarios[0], on_time_tolerance=on_time_tolerance)
             for p in policies for s in scenarios for n in robots for seed in range(seeds)]
     t0 = time.perf_counter()
-    rows = run_jobs(jobs, workers=workers, backend=backend, progress=progress)
+    rows = run_jobs(jobs, workers=workers, backend=backend, progress=progress, address=address)
     out.mkdir(parents=True, exist_ok=True)
     recorded = [r for r in rows if "frames" in r]
     flat = [{k: v for k, v in r.items() if k != "frames"} for r in rows]
@@ -312,7 +327,7 @@ def compare(policies: Sequence[str], scenarios: Sequence[str], robots: Sequence[
         writer.writerows(flat)
     summary = aggregate(flat)
     meta = {"policies": list(policies), "scenarios": list(scenarios), "robots": list(robots),
-            "seeds": seeds, "env_options": env_options, "backend": backend,
+            "seeds": seeds, "env_options": env_options, "backend": backend, "address": address,
             "on_time_tolerance": on_time_tolerance, "wall_time_s": time.perf_counter() - t0}
     (out / "summary.json").write_text(json.dumps({"meta": meta, "summary": summary}, indent=2))
     table = markdown_table(summary)
@@ -340,6 +355,7 @@ class CompareArgs:
     no_gifs: bool
     no_plots: bool
     on_time_tolerance: float = ON_TIME_TOLERANCE
+    address: str | None = None
 
 
 def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
@@ -354,6 +370,9 @@ def parse_args(argv: Sequence[str] | None = None) -> CompareArgs:
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--backend", default="process", choices=["process", "serial", "ray"])
+    ap.add_argument("--address", default=None,
+                    help="with --backend ray: the Ray cluster to join ('auto' or HOST:PORT; "
+                         "default: start a local Ray of --workers CPUs)")
     ap.add_argument("--out", default="out/compare")
     ap.add_argument("--max-cycles", type=int, default=1500,
                     help="episode limit in control steps (60 s at 25 Hz)")
@@ -370,7 +389,8 @@ def main(argv: Sequence[str] | None = None) -> None:
     summary = compare(args.policies, args.scenarios, args.robots, args.seeds, Path(args.out),
                       workers=args.workers, backend=args.backend,
                       env_options={"max_cycles": args.max_cycles}, gifs=not args.no_gifs,
-                      plots=not args.no_plots, on_time_tolerance=args.on_time_tolerance)
+                      plots=not args.no_plots, on_time_tolerance=args.on_time_tolerance,
+                      address=args.address)
     print(markdown_table(summary))
     print(f"\nwrote {args.out}/: results.csv, summary.json, table.md"
           + ("" if args.no_plots else ", success_collisions.png, trajectories.png")
