@@ -24,7 +24,16 @@ from baselines.features import EgoFeatures
 
 
 class SingleAgentEnv(gymnasium.Env):
-    """One robot of a `MultiRobotEnv` as a `gymnasium.Env`; the other robots run `others`."""
+    """One robot of a `MultiRobotEnv` as a `gymnasium.Env`; the other robots run `others`.
+
+    Registered with Gymnasium per scenario on `import mrenv` (`mrenv.SINGLE_AGENT_IDS`):
+    `gymnasium.make("mrenv/SingleAgent-intersection-v0", num_robots=4, render_mode="rgb_array")`.
+    """
+
+    metadata: dict[str, Any] = {
+        "render_modes": list(mrenv.MultiRobotEnv.metadata["render_modes"]),
+        "render_fps": mrenv.MultiRobotEnv.metadata["render_fps"],
+    }
 
     def __init__(self, scenario: str = "intersection", agent: str = "robot_0",
                  others: str | Mapping[str, Any] | Callable[[Any], Mapping[str, Any]] = (

@@ -46,7 +46,17 @@ def env(scenario: str = "intersection", render_mode: str | None = None, **config
     return parallel_to_aec(parallel_env(scenario, render_mode=render_mode, **config))
 
 
+SINGLE_AGENT_IDS: dict[str, str] = {
+    name: f"mrenv/SingleAgent-{name}-v0" for name in scenario_names()
+}
+"""Gymnasium id of the single-agent wrapper (`baselines.single_agent.SingleAgentEnv`) per
+scenario, registered on `import mrenv`: `gymnasium.make("mrenv/SingleAgent-intersection-v0",
+num_robots=4)` (keywords as for `SingleAgentEnv`). Without importing mrenv first, prefix the
+module: `gymnasium.make("mrenv:mrenv/SingleAgent-intersection-v0")`."""
+
+
 def _register() -> None:
+    import gymnasium
     import pettingzoo
 
     for name in scenario_names():
@@ -56,6 +66,11 @@ def _register() -> None:
                                     kwargs={"scenario": name})
             except Exception:  # already registered (re-import)
                 pass
+        # an entry-point string: nothing of baselines is imported until gymnasium.make
+        if SINGLE_AGENT_IDS[name] not in gymnasium.registry:
+            gymnasium.register(SINGLE_AGENT_IDS[name],
+                               entry_point="baselines.single_agent:SingleAgentEnv",
+                               kwargs={"scenario": name})
 
 
 _register()
@@ -67,5 +82,5 @@ __all__ = [
     "LinkConfig", "MrenvError", "MultiRobotEnv", "ObservationLayout", "Policy", "RandomPolicy",
     "RewardConfig", "RobotSpec", "RobotState", "ScenarioError", "TeamState", "base_env", "env",
     "parallel_env", "robot_spec", "rollout", "scenario_names",
-    "FLAT_INFO_KEYS", "OUTCOME_CODES", "StateLayout",
+    "FLAT_INFO_KEYS", "OUTCOME_CODES", "SINGLE_AGENT_IDS", "StateLayout",
 ]
