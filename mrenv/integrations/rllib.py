@@ -22,6 +22,13 @@ leaves, exactly one of `terminateds["__all__"]` and `truncateds["__all__"]` is T
 their values), `terminateds` when every robot ended on its own. On the step where one robot
 arrives as the others are truncated, each robot keeps its own flag.
 
+RLlib 2.61's `MultiAgentEpisode` marks the whole episode terminated once every agent is done
+and any one of them terminated (now or earlier), and then marks every robot of the last step
+terminated too, so robots cut by `max_cycles` after a teammate arrived would not be
+bootstrapped. Add `TimeoutsTruncated` to the algorithm's callbacks
+(`config.callbacks(TimeoutsTruncated)`) to keep those robots truncated only (it reads the
+`outcome` of their last info).
+
 Importing this module imports Ray (the `ray` or `marl` extra).
 """
 
@@ -35,6 +42,7 @@ import gymnasium
 import numpy as np
 
 try:
+    from ray.rllib.callbacks.callbacks import RLlibCallback
     from ray.rllib.env.multi_agent_env import MultiAgentEnv
 except ImportError as exc:  # pragma: no cover - depends on the installed extras
     raise ImportError(
@@ -43,7 +51,7 @@ except ImportError as exc:  # pragma: no cover - depends on the installed extras
 
 import mrenv
 from mrenv.config import EnvConfig
-from mrenv.env import MultiRobotEnv
+from mrenv.env import OUTCOME_CODES, MultiRobotEnv
 from mrenv.errors import ConfigError
 from mrenv.scenarios import make_scenario
 
@@ -152,6 +160,29 @@ class MrenvMultiAgentEnv(MultiAgentEnv):
         return self
 
 
+def _timed_out(info: Any) -> bool:
+    if not isinstance(info, Mapping):
+        return False
+    outcome = info.get("outcome")
+    return outcome in (OUTCOME_CODES["timeout"], "timeout") and not isinstance(outcome, bool)
+
+
+class TimeoutsTruncated(RLlibCallback):
+    """Robots whose episode ended at `max_cycles` (outcome "timeout") stay truncated, not
+    terminated, in RLlib's episodes, so their last value is bootstrapped (module docstring)."""
+
+    def on_episode_end(self, *, episode: Any, **kwargs: Any) -> None:
+        for sa_episode in getattr(episode, "agent_episodes", {}).values():
+            if not (sa_episode.is_terminated and sa_episode.is_truncated):
+                continue
+            try:
+                info = sa_episode.get_infos(-1)
+            except IndexError:
+                continue
+            if _timed_out(info):
+                sa_episode.is_terminated = False
+
+
 def env_creator(config: Mapping[str, Any] | None = None) -> MrenvMultiAgentEnv:
     """RLlib's env creator: `config` holds `scenario` plus `mrenv.parallel_env` keywords
     (RLlib passes an `EnvContext`, a dict); unknown keys or values raise `ConfigError`."""
@@ -169,5 +200,5 @@ def register(name: str = DEFAULT_NAME) -> str:
     return name
 
 
-__all__ = ["ADAPTER_DEFAULTS", "DEFAULT_NAME", "MrenvMultiAgentEnv", "env_creator", "register",
-           "validate_config"]
+__all__ = ["ADAPTER_DEFAULTS", "DEFAULT_NAME", "MrenvMultiAgentEnv", "TimeoutsTruncated",
+           "env_creator", "register", "validate_config"]
