@@ -69,7 +69,7 @@ def make_config(args: TrainArgs) -> Any:
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 
-    from mrenv.integrations.rllib import MrenvMultiAgentEnv
+    from mrenv.integrations.rllib import MrenvMultiAgentEnv, TimeoutsTruncated
 
     return (
         PPOConfig()
@@ -83,6 +83,7 @@ def make_config(args: TrainArgs) -> Any:
         .learners(num_learners=0)
         .training(train_batch_size_per_learner=args.train_batch_size,
                   minibatch_size=args.minibatch_size, num_epochs=args.num_epochs, lr=args.lr)
+        .callbacks(TimeoutsTruncated)
         .debugging(seed=args.seed)
         .reporting(metrics_num_episodes_for_smoothing=20)
     )
