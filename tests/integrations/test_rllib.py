@@ -248,3 +248,24 @@ def test_one_ppo_train_on_a_tiny_batch(local_ray):
     assert runners["num_episodes_lifetime"] >= 1
     assert np.isfinite(runners["episode_return_mean"])
     assert "shared" in result["learners"]
+
+
+def test_parallel_pettingzoo_env_steps_the_finished_env_where_the_adapter_resets(mixed):
+    """The failure this adapter exists for: RLlib's PettingZoo wrapper sets neither `__all__`
+    on the mixed step, so RLlib's vector env steps the finished episode."""
+    from ray.rllib.env.vector.sync_vector_multi_agent_env import SyncVectorMultiAgentEnv
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    def run(make: Any) -> dict[str, np.ndarray]:
+        vec = SyncVectorMultiAgentEnv([make])
+        (obs,), _ = vec.reset(seed=SEED)
+        term: dict[str, bool] = {}
+        for act in [*mixed["actions"], {}]:
+            act = {a: act[a] for a in obs if not term.get(a) and a in act}
+            (obs,), _, (term,), _, _ = vec.step([act])
+        return obs
+
+    raw = {"num_robots": SCENARIO["num_robots"], "max_cycles": mixed["max_cycles"]}
+    with pytest.raises(mrenv.ActionError, match="finished episode"):
+        run(lambda: ParallelPettingZooEnv(mrenv.parallel_env(SCENARIO["scenario"], **raw)))
+    assert set(run(lambda: _env(mixed))) == set(mixed["actions"][0])  # autoreset: all back
