@@ -8,6 +8,7 @@
 
 from planner.config import (
     CostConfig,
+    DeadlineConfig,
     DeadlockConfig,
     FallbackConfig,
     PerceptionConfig,
@@ -23,6 +24,7 @@ from planner.policy import Plan, PlanStats, QPPlanner, make_policies
 
 __all__ = [
     "CostConfig",
+    "DeadlineConfig",
     "DeadlockConfig",
     "FallbackConfig",
     "PerceptionConfig",

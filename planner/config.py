@@ -265,6 +265,26 @@ class TrackingConfig:
                               f"mpc_horizon = {self.mpc_horizon}")
 
 
+@dataclass(frozen=True)
+class DeadlineConfig:
+    """The hard time bound of one decision (ours; see `planner.deadline`): `act` returns within
+    `budget` s of wall time (inf: no bound, and plans that do not depend on the clock). The
+    backends get what is left minus `tracker_reserve` as their limit (daqp's time limit;
+    proxsuite, which has none, an iteration cap from its measured time per iteration); the
+    relaxed re-solve is skipped when it no longer fits; the MPC tracker gives way to the
+    offset-point law when less than `tracker_reserve` is left. Over budget means the fallback
+    ladder, never a late action."""
+
+    budget: float = 0.010
+    tracker_reserve: float = 0.002
+
+    def __post_init__(self) -> None:
+        check_non_negative("DeadlineConfig", "budget", self.budget, finite=False)
+        check(self.budget > 0, "DeadlineConfig", "budget", self.budget,
+              "a number of seconds > 0, or inf for no bound")
+        _check_numbers(self, non_negative=("tracker_reserve",))
+
+
 SECTIONS: dict[str, type] = {
     "trajectory": TrajectoryConfig,
     "costs": CostConfig,
@@ -275,6 +295,7 @@ SECTIONS: dict[str, type] = {
     "fallback": FallbackConfig,
     "deadlock": DeadlockConfig,
     "tracking": TrackingConfig,
+    "deadline": DeadlineConfig,
 }
 
 # The paper's method and numbers, as section changes from the defaults (which are `best`).
@@ -308,6 +329,7 @@ class PlannerConfig:
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     deadlock: DeadlockConfig = field(default_factory=DeadlockConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    deadline: DeadlineConfig = field(default_factory=DeadlineConfig)
 
     _nested = SECTIONS
 

@@ -26,6 +26,8 @@ observation; rate changes of omega are penalised instead (`r_dw`).
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -118,11 +120,13 @@ class UnicycleMPC:
     # --- one cycle ----------------------------------------------------------------------------
     def solve(self, p: np.ndarray, theta: float, v_meas: float, w_meas: float,
               p_ref: np.ndarray, v_max: float, w_max: float, a_max: float,
-              elapsed: float = 0.0) -> tuple[np.ndarray, QPResult]:
+              elapsed: float = 0.0, time_limit: float = math.inf) -> tuple[np.ndarray, QPResult]:
         """First input (v, omega) tracking `p_ref` (K, 2) at `times`, and the QP result.
 
         `elapsed`: time since the previous solve; its inputs shifted by it are the nominal.
+        `time_limit` (s) bounds the QP solves together (TIME_LIMIT when reached).
         """
+        t0 = time.perf_counter()
         cold = self.u_nominal is None
         u_nom = self.nominal(elapsed, v_meas, w_meas)
         roll = self.rollout(p, theta, u_nom)
@@ -131,7 +135,8 @@ class UnicycleMPC:
         # proportional to the nominal speed): a cold start takes a second Gauss-Newton step.
         for _ in range(2 if cold else 1):
             sol, res = self._solve_linearised(roll, v_meas, w_meas, p_ref, v_max, w_max,
-                                              a_max, u_nom)
+                                              a_max, u_nom,
+                                              time_limit - (time.perf_counter() - t0))
             if sol is None:
                 self.u_nominal = None
                 self.backend.reset()
@@ -164,7 +169,8 @@ class UnicycleMPC:
                      + w.r_w * (u[:, 1] ** 2).sum() + w.r_dv * (dv ** 2).sum()
                      + w.r_dw * (dw ** 2).sum())
 
-    def _solve_linearised(self, roll, v_meas, w_meas, p_ref, v_max, w_max, a_max, u_nom):
+    def _solve_linearised(self, roll, v_meas, w_meas, p_ref, v_max, w_max, a_max, u_nom,
+                          time_limit: float = math.inf):
         """One Gauss-Newton step around `u_nom`, whose rollout (positions, headings) is `roll`."""
         K, h, w = self.K, self.h, self.w
         p_nom, th_nom = roll
@@ -186,7 +192,7 @@ class UnicycleMPC:
         if l[2 * K] > u[2 * K] or l[2 * K] > v_max or u[2 * K] < -v_max:
             # measured speed beyond the limits (noise): let the first step only move toward them
             l[2 * K], u[2 * K] = -np.inf, np.inf
-        res = self.backend.solve(0.5 * (H + H.T), g, self._C, l, u)
+        res = self.backend.solve(0.5 * (H + H.T), g, self._C, l, u, time_limit=time_limit)
         if res.status is not QPStatus.SOLVED or res.x is None:
             return None, res
         return res.x.reshape(2, K).T, res

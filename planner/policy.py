@@ -13,6 +13,7 @@ One `act` = one planning cycle (25 Hz by default), a pipeline of stages, each a 
 7. track the plan (`planner.trackers`).
 
 Each option of `PlannerConfig` is resolved once into the component of its stage in `__init__`.
+One `planner.deadline.Deadline` per call carries the decision's time budget through the stages.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import numpy as np
 from mrenv.observation import ObservationLayout
 from planner.bezier import PiecewiseBezier
 from planner.config import PlannerConfig
+from planner.deadline import LATE, Deadline
 from planner.observation import EgoObservation, decode
 from planner.obstacles import LidarObstacles
 from planner.polynomial import PolynomialBasis
@@ -61,17 +63,18 @@ class PlanStats:
     #                   working set with row selection)
     tracker: str = "pd"  # 'pd', 'mpc', 'offset' (also the MPC's fallback) or 'brake'
     tracker_time_s: float = 0.0
+    deadline: str = "none"  # the `planner.deadline` events of this decision, '+'-joined
 
     @classmethod
     def of(cls, ego: EgoObservation, circles: np.ndarray, solution: Solution, tracker: str,
-           tracker_time_s: float, total_time_s: float) -> PlanStats:
+           tracker_time_s: float, total_time_s: float, deadline: str = "none") -> PlanStats:
         last = solution.attempts[-1]
         return cls(status=last.result.status.value, fallback=solution.fallback,
                    iterations=sum(a.result.iterations for a in solution.attempts),
                    solve_time_s=sum(a.result.solve_time_s for a in solution.attempts),
                    total_time_s=total_time_s, primal_residual=last.result.primal_residual,
                    num_peers=ego.peers.count, num_circles=len(circles), qp_rows=last.rows,
-                   tracker=tracker, tracker_time_s=tracker_time_s)
+                   tracker=tracker, tracker_time_s=tracker_time_s, deadline=deadline)
 
 
 @dataclass(frozen=True)
@@ -165,6 +168,7 @@ class QPPlanner:
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         t_start = time.perf_counter()
+        deadline = Deadline(t_start, self.cfg.deadline.budget, self.cfg.deadline.tracker_reserve)
         ego = decode(observation, self.layout)
         last = self.last_accepted
         # the last accepted plan re-expressed from now: warm start, linearisation, fallback
@@ -174,21 +178,23 @@ class QPPlanner:
         regions = self.regions.build(ego, circles, prev)
         qp = self.builder.build(ego, target, circles, regions, prev, last)
         solution = self.ladder.solve(qp, ego, regions, prev,
-                                     last[0] if last is not None else None)
+                                     last[0] if last is not None else None, deadline)
         coeffs = solution.coeffs
         if coeffs is not None and solution.fallback in ("none", "relaxed"):
             self.last_accepted = (ego.time, coeffs)
         t_track = time.perf_counter()
         if coeffs is not None:
-            action, tracker = self.trackers[ego.is_diff_drive].track(coeffs, ego)
+            action, tracker = self.trackers[ego.is_diff_drive].track(coeffs, ego, deadline)
         else:
             action, tracker = brake(ego, self.dt)
         tracker_time = time.perf_counter() - t_track
         times = np.concatenate(([0.0], self.ts))
         positions = (self.basis.evaluate(coeffs, times) if coeffs is not None
                      else ego.position[None, :].copy())
+        if deadline.left() < 0:
+            deadline.note(LATE)
         stats = PlanStats.of(ego, circles, solution, tracker, tracker_time,
-                             time.perf_counter() - t_start)
+                             time.perf_counter() - t_start, deadline.summary())
         self.last_plan = Plan(t0=ego.time,
                               coeffs=coeffs if coeffs is not None else np.zeros(self.nv),
                               times=times, positions=positions,

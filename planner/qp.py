@@ -20,6 +20,7 @@ tolerance. Wrong shapes are misuse and raise ``ValueError``.
 from __future__ import annotations
 
 import enum
+import math
 import time
 from dataclasses import dataclass
 
@@ -43,6 +44,7 @@ class QPStatus(enum.Enum):
     INFEASIBLE = "infeasible"  # primal infeasible (certified by the solver, or l > u on a row)
     UNBOUNDED = "unbounded"  # dual infeasible: the objective is unbounded below on the rows
     MAX_ITER = "max_iter"  # iteration limit reached and x failed the residual check
+    TIME_LIMIT = "time_limit"  # stopped at the caller's time limit (see `planner.deadline`)
     NUMERICAL_ERROR = "numerical_error"  # NaN/inf input, solver exception or breakdown
 
 
@@ -50,8 +52,9 @@ class QPStatus(enum.Enum):
 class QPResult:
     """One solve. ``x`` is a solution only when ``status`` is SOLVED.
 
-    For INACCURATE and MAX_ITER ``x`` is the solver's last iterate (for diagnostics or a
-    fallback that checks it); for INFEASIBLE, UNBOUNDED and NUMERICAL_ERROR ``x`` is None.
+    For INACCURATE, MAX_ITER and TIME_LIMIT ``x`` is the solver's last iterate or None (for
+    diagnostics or a fallback that checks it); for INFEASIBLE, UNBOUNDED and NUMERICAL_ERROR
+    ``x`` is None.
     Residuals are absolute, in the units of the unscaled problem (inf when not computed).
     """
 
@@ -296,6 +299,9 @@ class ProxsuiteBackend:
             out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: QPStatus.INFEASIBLE,
             out.PROXQP_DUAL_INFEASIBLE: QPStatus.UNBOUNDED,
         }
+        self.sec_per_iter = 0.0  # measured (see `_timed_attempt`); 0 until measured
+        self._last_solve_s = 0.0  # proxsuite's solve time of the last attempt
+        self._caps = (self._settings["max_iter"], self._settings["max_iter_in"])
         self._qp = self._new_qp()
         self.warm = False  # the workspace holds a result to start the next solve from
 
@@ -314,7 +320,9 @@ class ProxsuiteBackend:
         for key, value in self._settings.items():
             setattr(s, key, value)
         s.verbose = False
+        s.compute_timings = True  # the time per iteration behind `time_limit`
         s.initial_guess = self._proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._caps = (self._settings["max_iter"], self._settings["max_iter_in"])
         return qp
 
     @property
@@ -330,12 +338,15 @@ class ProxsuiteBackend:
         self._qp = self._new_qp()
         self.warm = False
 
-    def solve(self, H, g, C=None, l=None, u=None, A=None, b=None) -> QPResult:
+    def solve(self, H, g, C=None, l=None, u=None, A=None, b=None,
+              time_limit: float = math.inf) -> QPResult:
         """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result.
 
         A warm solve that fails the check is retried once on a fresh workspace: always when
         proxsuite claimed SOLVED (INACCURATE: seen after warm starts, dual residual ~1e-3),
         otherwise with ``retry_cold``; after any failure the next call starts fresh as well.
+        ``time_limit`` (s) caps the iterations by the measured time per iteration (proxsuite
+        has no clock of its own); a solve stopped there is TIME_LIMIT.
         """
         t0 = time.perf_counter()
         H, g, C, l, u, A, b = self._check.prepare(H, g, C, l, u, A, b)
@@ -345,17 +356,49 @@ class ProxsuiteBackend:
             return _fail(QPStatus.INFEASIBLE, t0)
         data = (H, g, C, l, u, A, b)
         warm = self.warm
-        result = self.attempt(data)
+        result = self._timed_attempt(data, time_limit)
         iters = result.iterations
         if result.status is not QPStatus.SOLVED:
             self.reset()  # a failed result is no place to warm-start from
-            if warm and (self.retry_cold or result.status is QPStatus.INACCURATE):
-                result = self.attempt(data)
+            left = time_limit - (time.perf_counter() - t0)
+            if warm and (self.retry_cold or result.status is QPStatus.INACCURATE) \
+                    and left > 0:
+                result = self._timed_attempt(data, left)
                 iters += result.iterations
                 if result.status is not QPStatus.SOLVED:
                     self.reset()
         result.iterations = iters
         result.solve_time_s = time.perf_counter() - t0
+        return result
+
+    def _timed_attempt(self, data, time_limit: float) -> QPResult:
+        """`attempt` with the iterations capped to fit `time_limit` (the cap is lifted again
+        when the limit allows the configured iterations)."""
+        t0 = time.perf_counter()
+        outer, inner = self._settings["max_iter"], self._settings["max_iter_in"]
+        capped = False
+        if math.isfinite(time_limit) and self.sec_per_iter > 0.0:
+            cap = int(time_limit / self.sec_per_iter)
+            if cap < 1:
+                return _fail(QPStatus.TIME_LIMIT, t0)
+            if cap < outer * inner:
+                # outer * inner <= cap, balanced: a short cap on either loop alone failed QPs
+                # that the other solved (measured on the planner's QPs)
+                outer = min(outer, max(1, math.isqrt(cap)))
+                inner = min(inner, max(1, cap // outer))
+                capped = True
+        if (outer, inner) != self._caps:
+            s = self._qp.settings
+            s.max_iter, s.max_iter_in = outer, inner
+            self._caps = (outer, inner)
+        result = self.attempt(data)
+        if result.iterations >= 3 and self._last_solve_s > 0:
+            # proxsuite's own solve time (set-up excluded) per inner iteration: the slowest
+            # recent one, decaying, so a cap errs towards fewer iterations
+            self.sec_per_iter = max(self._last_solve_s / result.iterations,
+                                    0.9 * self.sec_per_iter)
+        if capped and result.status is QPStatus.MAX_ITER:
+            result.status = QPStatus.TIME_LIMIT
         return result
 
     def attempt(self, data) -> QPResult:
@@ -391,6 +434,7 @@ class ProxsuiteBackend:
             res = qp.results
             info = res.info
             iters = int(info.iter)
+            self._last_solve_s = 1e-6 * float(info.solve_time)
             solver_status = self._status_map.get(info.status, QPStatus.NUMERICAL_ERROR)
             x = np.array(res.x, dtype=np.float64)
             z = np.array(res.z, dtype=np.float64) if self.n_rows else None
@@ -421,7 +465,7 @@ class DaqpBackend:
         -4: QPStatus.MAX_ITER,
         -5: QPStatus.NUMERICAL_ERROR,  # nonconvex
         -6: QPStatus.NUMERICAL_ERROR,  # overdetermined initial active set
-        -7: QPStatus.MAX_ITER,  # time limit
+        -7: QPStatus.TIME_LIMIT,
         -8: QPStatus.NUMERICAL_ERROR,  # unsupported
     }
 
@@ -450,6 +494,7 @@ class DaqpBackend:
         self._sense[self.n_rows :] = 5
         self._last_sense = None
         self._model = None
+        self._time_limit = 0.0  # the model's time limit now (0: none)
         self.last_exitflag = 0  # daqp's own exit flag of the last setup/update/solve
 
     @property
@@ -460,9 +505,14 @@ class DaqpBackend:
         """Drop the warm start: the next solve sets the model up from scratch."""
         self._model = None
 
-    def solve(self, H, g, C=None, l=None, u=None, A=None, b=None) -> QPResult:
-        """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result."""
+    def solve(self, H, g, C=None, l=None, u=None, A=None, b=None,
+              time_limit: float = math.inf) -> QPResult:
+        """Solve ``min 1/2 x'Hx + g'x  s.t.  l <= Cx <= u, Ax = b`` warm from the last result;
+        ``time_limit`` (s) is daqp's own limit on the solve (TIME_LIMIT when it stops there)."""
         t0 = time.perf_counter()
+        if time_limit <= 0:
+            return _fail(QPStatus.TIME_LIMIT, t0)
+        limit = float(time_limit) if math.isfinite(time_limit) else 0.0  # daqp: 0 = none
         H, g, C, l, u, A, b = self._check.prepare(H, g, C, l, u, A, b)
         if self._check.bad_numbers(H, g, C, l, u, A, b):
             return _fail(QPStatus.NUMERICAL_ERROR, t0)
@@ -481,7 +531,8 @@ class DaqpBackend:
         try:
             if self._model is None:
                 model = self._daqp.Model()
-                model.settings = self._settings
+                model.settings = {**self._settings, "time_limit": limit}
+                self._time_limit = limit
                 flag, _ = model.setup(H, g, M, bu, bl, sense)
                 self.last_exitflag = int(flag)
                 if flag < 0:
@@ -496,6 +547,9 @@ class DaqpBackend:
                 self._model = None
                 return _fail(QPStatus.NUMERICAL_ERROR, t0)
             self._last_sense = sense.copy()
+            if limit != self._time_limit:
+                self._model.settings = {"time_limit": limit}
+                self._time_limit = limit
             x, _fval, exitflag, info = self._model.solve()
             self.last_exitflag = int(exitflag)
             iters = int(info["iterations"])

@@ -20,6 +20,7 @@ padded size (built once, then updated and warm started like the full-size one).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -60,7 +61,9 @@ class RowSelectingSolver:
         return backend
 
     def solve(self, H: np.ndarray, g: np.ndarray, C: np.ndarray, l: np.ndarray, u: np.ndarray,
-              keep: np.ndarray) -> QPResult:
+              keep: np.ndarray, time_limit: float = math.inf) -> QPResult:
+        """`time_limit` (s) bounds all rounds together: each round gets what is left, and a
+        round that would start with nothing left ends the solve as TIME_LIMIT."""
         t0 = time.perf_counter()
         enabled = (l > -np.inf) | (u < np.inf)
         work = keep & enabled
@@ -74,11 +77,15 @@ class RowSelectingSolver:
             lw = np.full(size, -np.inf)
             uw = np.full(size, np.inf)
             Cw[:k], lw[:k], uw[:k] = C[idx], l[idx], u[idx]
-            res = self.backend_for(size).solve(H, g, Cw, lw, uw)
+            left = time_limit - (time.perf_counter() - t0)
+            if left <= 0:
+                return QPResult(None, QPStatus.TIME_LIMIT, iterations, time.perf_counter() - t0,
+                                math.inf, math.inf, math.inf)
+            res = self.backend_for(size).solve(H, g, Cw, lw, uw, time_limit=left)
             iterations += res.iterations
             self.last_rounds, self.last_rows = round_, k
             if res.status is not QPStatus.SOLVED or res.x is None:
-                if full or k == int(enabled.sum()):
+                if full or k == int(enabled.sum()) or res.status is QPStatus.TIME_LIMIT:
                     res.iterations, res.solve_time_s = iterations, time.perf_counter() - t0
                     return res
                 # A subset that is infeasible proves the whole infeasible, but solvers also

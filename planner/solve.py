@@ -12,12 +12,15 @@ with relaxed derivative limits (the paper's two steps); else none — the tracke
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import dataclass, replace
 from typing import Literal, Protocol
 
 import numpy as np
 
 from planner.config import FallbackConfig, SolverConfig
+from planner.deadline import RELAXED_SKIPPED, SOLVER_LIMIT, Deadline
 from planner.observation import EgoObservation
 from planner.problem import QP, NullSpace, QPBuilder
 from planner.qp import QPResult, QPStatus, make_backend
@@ -45,7 +48,8 @@ class SolveRecord:
 
 
 class TrajectorySolver(Protocol):
-    def solve(self, qp: QP, prev: np.ndarray | None) -> SolveRecord: ...
+    def solve(self, qp: QP, prev: np.ndarray | None,
+              time_limit: float = math.inf) -> SolveRecord: ...
 
     def reset(self) -> None: ...
 
@@ -70,9 +74,10 @@ class FullRowsSolver(_NullSpaceSolver):
     def reset(self) -> None:
         self.backend.reset()
 
-    def solve(self, qp: QP, prev: np.ndarray | None) -> SolveRecord:
+    def solve(self, qp: QP, prev: np.ndarray | None,
+              time_limit: float = math.inf) -> SolveRecord:
         red, d_p = self.nullspace.reduce(qp)
-        res = self.backend.solve(red.H, red.g, red.C, red.l, red.u)
+        res = self.backend.solve(red.H, red.g, red.C, red.l, red.u, time_limit=time_limit)
         return SolveRecord(self._lifted(res, d_p), qp.enabled_rows)
 
 
@@ -100,9 +105,11 @@ class SelectedRowsSolver(_NullSpaceSolver):
             margin = np.where(two_sided, 0.25 * (qp.u - qp.l), self.keep_distance)
             return (slack < margin) | (two_sided & (qp.u <= qp.l))
 
-    def solve(self, qp: QP, prev: np.ndarray | None) -> SolveRecord:
+    def solve(self, qp: QP, prev: np.ndarray | None,
+              time_limit: float = math.inf) -> SolveRecord:
         red, d_p = self.nullspace.reduce(qp)
-        res = self.backend.solve(red.H, red.g, red.C, red.l, red.u, self.working_set(qp, prev))
+        res = self.backend.solve(red.H, red.g, red.C, red.l, red.u, self.working_set(qp, prev),
+                                 time_limit=time_limit)
         return SolveRecord(self._lifted(res, d_p), self.backend.last_rows)
 
 
@@ -135,9 +142,15 @@ class FallbackLadder:
         return bool(np.all(np.einsum("sfa,sa->sf", regions.A, pts) <= regions.b + 1e-6))
 
     def solve(self, qp: QP, ego: EgoObservation, regions: Regions, prev: np.ndarray | None,
-              prev_time: float | None) -> Solution:
-        """`prev` is the last accepted plan shifted to now, accepted at `prev_time`."""
-        first = self.solver.solve(qp, prev)
+              prev_time: float | None, deadline: Deadline) -> Solution:
+        """`prev` is the last accepted plan shifted to now, accepted at `prev_time`. Each solve
+        gets `deadline.for_solve()` as its time limit; the relaxed re-solve is skipped when
+        less is left than the first solve took."""
+        t0 = time.perf_counter()
+        first = self.solver.solve(qp, prev, deadline.for_solve())
+        first_cost = time.perf_counter() - t0
+        if first.result.status is QPStatus.TIME_LIMIT:
+            deadline.note(SOLVER_LIMIT)
         if first.coeffs is not None:
             return Solution(first.coeffs, "none", (first,))
         # observation times are float32, hence the 1e-4 s slack on hold_time
@@ -145,9 +158,14 @@ class FallbackLadder:
                 ego.time - prev_time <= self.cfg.hold_time + 1e-4 and \
                 (not self.check_previous or self.inside(prev, regions)):
             return Solution(prev, "previous", (first,))
+        if deadline.for_solve() < first_cost:
+            deadline.note(RELAXED_SKIPPED)
+            return Solution(None, "brake", (first,))
         relaxed = self.solver.solve(
-            self.builder.relaxed(qp, ego, regions, self.cfg.relax_factor), prev)
+            self.builder.relaxed(qp, ego, regions, self.cfg.relax_factor), prev,
+            deadline.for_solve())
+        if relaxed.result.status is QPStatus.TIME_LIMIT:
+            deadline.note(SOLVER_LIMIT)
         if relaxed.coeffs is not None:
             return Solution(relaxed.coeffs, "relaxed", (first, relaxed))
         return Solution(None, "brake", (first, relaxed))
-

@@ -13,6 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from planner.config import TrackingConfig
+from planner.deadline import TRACKER, Deadline
 from planner.mpc import UnicycleMPC
 from planner.observation import EgoObservation
 from planner.polynomial import TrajectoryBasis
@@ -23,7 +24,7 @@ Action = tuple[np.ndarray, str]  # the env action and the tracker that made it
 
 
 class Tracker(Protocol):
-    def track(self, coeffs: np.ndarray, ego: EgoObservation) -> Action: ...
+    def track(self, coeffs: np.ndarray, ego: EgoObservation, deadline: Deadline) -> Action: ...
 
     def reset(self) -> None: ...
 
@@ -41,7 +42,7 @@ class HolonomicTracker:
     def reset(self) -> None:
         pass
 
-    def track(self, coeffs: np.ndarray, ego: EgoObservation) -> Action:
+    def track(self, coeffs: np.ndarray, ego: EgoObservation, deadline: Deadline) -> Action:
         p_ref, v_ref, a_ref = self.rows @ coeffs.reshape(2, -1).T
         return holonomic_action(ego.position, ego.velocity, p_ref, v_ref, a_ref, ego.max_accel,
                                 self.cfg.kp, self.cfg.kd), self.name
@@ -58,7 +59,7 @@ class OffsetPointTracker:
     def reset(self) -> None:
         pass
 
-    def track(self, coeffs: np.ndarray, ego: EgoObservation) -> Action:
+    def track(self, coeffs: np.ndarray, ego: EgoObservation, deadline: Deadline) -> Action:
         p_ref = self.basis.evaluate(coeffs, [self.dt], 0)[0]
         v_ref = self.basis.evaluate(coeffs, [self.dt], 1)[0]
         return diff_drive_action(ego.position, ego.heading, p_ref, v_ref, ego.max_speed,
@@ -66,7 +67,8 @@ class OffsetPointTracker:
 
 
 class MPCTracker:
-    """The paper's unicycle MPC on the plan; the offset-point law when its QP fails."""
+    """The paper's unicycle MPC on the plan; the offset-point law when its QP fails or when
+    less than the deadline's reserve is left (the MPC's QP gets what is left as its limit)."""
 
     name = "mpc"
 
@@ -81,18 +83,24 @@ class MPCTracker:
         self.mpc.reset()
         self.last_time = -math.inf
 
-    def track(self, coeffs: np.ndarray, ego: EgoObservation) -> Action:
+    def track(self, coeffs: np.ndarray, ego: EgoObservation, deadline: Deadline) -> Action:
+        left = deadline.left()
+        if left < deadline.reserve:
+            deadline.note(TRACKER)
+            return self.offset.track(coeffs, ego, deadline)
         mpc, v, heading = self.mpc, ego.velocity, ego.heading
         vmax, wmax = ego.max_speed, ego.max_omega
         p_ref = self.basis.evaluate(coeffs, mpc.times, 0)
         v_fwd = v[0] * math.cos(heading) + v[1] * math.sin(heading)
         elapsed = min(max(ego.time - self.last_time, 0.0), mpc.h * mpc.K)
         u, res = mpc.solve(ego.position, heading, v_fwd, ego.omega, p_ref, vmax, wmax,
-                           ego.max_accel, elapsed)
+                           ego.max_accel, elapsed, time_limit=left)
         self.last_time = ego.time
         if res.status is QPStatus.SOLVED and np.isfinite(u).all() and vmax > 0 and wmax > 0:
             return np.clip(u / (vmax, wmax), -1.0, 1.0).astype(np.float32), self.name
-        return self.offset.track(coeffs, ego)
+        if res.status is QPStatus.TIME_LIMIT:
+            deadline.note(TRACKER)
+        return self.offset.track(coeffs, ego, deadline)
 
 
 def make_diff_drive_tracker(basis: TrajectoryBasis, dt: float, config: TrackingConfig,

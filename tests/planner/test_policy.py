@@ -243,11 +243,11 @@ def test_fallback_relaxed_when_only_the_relaxed_qp_solves(
     seen = []
     real = planner.solver.backend.solve
 
-    def solve(H, g, C, l, u, *rest):
+    def solve(H, g, C, l, u, *rest, **limits):
         seen.append((u - l) / 2)  # limit rows: l = -bound - offset, u = bound - offset
         if len(seen) % 2 == 1:
             return infeasible()
-        return real(H, g, C, l, u, *rest)
+        return real(H, g, C, l, u, *rest, **limits)
 
     monkeypatch.setattr(planner.solver.backend, "solve", solve)
     planner.act(make_obs(layout, vel=(1.0, 0.0)))  # no previous plan yet: straight to relaxed
@@ -311,8 +311,10 @@ def test_diff_drive_brake_commands_zero() -> None:
 @pytest.mark.parametrize("backend", ["proxsuite", "daqp"])
 @pytest.mark.parametrize("basis", ["polynomial", "bezier"])
 def test_backends_and_bases_plan_feasibly(backend: str, basis: str) -> None:
+    # no deadline: every cycle must solve, also on a loaded machine
     cfg = PlannerConfig.paper().replace(solver={"backend": backend},
-                                        trajectory={"basis": basis})
+                                        trajectory={"basis": basis},
+                                        deadline={"budget": math.inf})
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, cfg)
     assert planner.solver.backend.name == backend

@@ -13,6 +13,7 @@ memory; measured 2e-13), which can move an iterate that stops at the solver's to
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -62,13 +63,20 @@ CASES = {
         lambda: before().replace(deadlock={"time": 0.4}), {"num_robots": 6}, 0),
 }
 SCENARIO = {"best_deadlock_swap": "circle_swap"}
+
+
+def config(name: str) -> PlannerConfig:
+    """Case `name`'s config without a decision deadline: the runs were recorded before it
+    existed, and with `budget=inf` the plans do not depend on the clock."""
+    return CASES[name][0]().replace(deadline={"budget": math.inf})
+
 LONGER = {"best_deadlock_swap": 150}  # the right-hand rule triggers after ~2 s
 
 
 def record(name: str) -> dict[str, np.ndarray]:
-    make_cfg, env_kwargs, seed = CASES[name]
+    _, env_kwargs, seed = CASES[name]
     env = mrenv.parallel_env(SCENARIO.get(name, "intersection"), **env_kwargs)
-    pols = make_policies(env, make_cfg())
+    pols = make_policies(env, config(name))
     obs, _ = env.reset(seed=seed)
     for p in pols.values():
         p.reset(seed)
@@ -98,9 +106,9 @@ def record(name: str) -> dict[str, np.ndarray]:
 
 def replay(name: str, data: np.lib.npyio.NpzFile) -> dict[str, np.ndarray]:
     """Feed the recorded observations of case `name` to fresh planners (open loop)."""
-    make_cfg, env_kwargs, seed = CASES[name]
+    _, env_kwargs, seed = CASES[name]
     env = mrenv.parallel_env(SCENARIO.get(name, "intersection"), **env_kwargs)
-    pols = make_policies(env, make_cfg())
+    pols = make_policies(env, config(name))
     for p in pols.values():
         p.reset(seed)
     O = data[f"{name}/obs"]
