@@ -9,8 +9,8 @@ on a cluster (`--address auto` or `--address HOST:PORT`) the runners spread over
 which need this project installed in the same Python environment as the driver. Learning runs
 in the driver. Writes to `--out`: the RLlib checkpoint (`checkpoint/`, restore it with
 `ray.rllib.algorithms.algorithm.Algorithm.from_checkpoint`), `train_log.json` (one row per
-iteration: env steps, episodes, mean episode return and wall time) and the exact command in
-`command.txt`.
+iteration: env steps, episodes, mean episode return summed over the robots and wall time) and
+the exact command in `command.txt`.
 """
 
 from __future__ import annotations
