@@ -49,12 +49,14 @@ class TaskTracker:
         tgt = self.target()
         return np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
 
-    def update(self, pos: np.ndarray, time: float, active: np.ndarray,
+    def update(self, pos: np.ndarray, time: float | np.ndarray, active: np.ndarray,
                dist: np.ndarray | None = None) -> np.ndarray:
         """Advance past every waypoint reached at `time`; returns the count reached per robot.
 
-        `dist` may pass in `distance(pos)` when the caller has it already.
+        `time` is one float, or one per robot (N,) (robots of several worlds stacked, as
+        `mrenv.vector` does). `dist` may pass in `distance(pos)` when the caller has it already.
         """
+        per_robot = np.ndim(time) > 0
         reached = np.zeros(len(pos), dtype=np.int64)
         rows = np.arange(len(pos))
         for k in range(self.points.shape[1]):
@@ -67,13 +69,16 @@ class TaskTracker:
             hit = live & (d <= tol)
             if not hit.any():
                 break
-            self.arrival[rows[hit], self.index[hit]] = time
+            self.arrival[rows[hit], self.index[hit]] = time[hit] if per_robot else time
             self.index[hit] += 1
             reached += hit
         return reached
 
-    def upcoming(self, time: float, k: int) -> np.ndarray:
-        """(N, k, 4) rows x, y, time left, valid for the next k waypoints of each robot."""
+    def upcoming(self, time: float | np.ndarray, k: int) -> np.ndarray:
+        """(N, k, 4) rows x, y, time left, valid for the next k waypoints of each robot; `time`
+        one float or one per robot (N,)."""
+        if np.ndim(time) > 0:
+            time = np.asarray(time)[:, None]
         n, wmax = self.points.shape[:2]
         idx = self.index[:, None] + np.arange(k)[None, :]
         valid = idx < self.count[:, None]
