@@ -155,10 +155,6 @@ class MrenvMultiAgentEnv(MultiAgentEnv):
     def close(self) -> None:
         self.par_env.close()
 
-    @property
-    def unwrapped(self) -> MrenvMultiAgentEnv:  # gymnasium.Env's, typed
-        return self
-
 
 def _timed_out(info: Any) -> bool:
     if not isinstance(info, Mapping):
