@@ -76,6 +76,7 @@ def _register() -> None:
 _register()
 
 from mrenv.rollout import EpisodeResult, Policy, RandomPolicy, rollout  # noqa: E402
+from mrenv.vector import MultiRobotVectorEnv, VectorConfig, vector_env  # noqa: E402
 
 __all__ = [
     "ROBOT_PRESETS", "ActionError", "ConfigError", "EnvConfig", "EpisodeResult", "LidarConfig",
@@ -83,4 +84,5 @@ __all__ = [
     "RewardConfig", "RobotSpec", "RobotState", "ScenarioError", "TeamState", "base_env", "env",
     "parallel_env", "robot_spec", "rollout", "scenario_names",
     "FLAT_INFO_KEYS", "OUTCOME_CODES", "SINGLE_AGENT_IDS", "StateLayout",
+    "MultiRobotVectorEnv", "VectorConfig", "vector_env",
 ]
