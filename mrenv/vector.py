@@ -43,7 +43,9 @@ taken, before any reset.
 `outcome` (`mrenv.OUTCOME_CODES`), `waypoint_index`, `contacts_robot` and `contacts_static`
 (contacts begun this step) and `reward_<term>` for every term of `mrenv.rewards.TERMS` (0 for
 robots that did not step). `reset` returns the same keys (time 0, zero contacts and terms).
-`agent_info(infos, k, i)` turns them into the per-agent dict `MultiRobotEnv` would return.
+`agent_info(infos, k, i)` turns them into the per-agent dict `MultiRobotEnv` would return;
+`reset_infos` holds the infos of the start of every world's current episode (those `reset`
+returned, rows replaced when a world resets automatically).
 
 **Seeding** `reset(seed=s)` resets world k with seed `s + k`; `reset(seed=[s_0, ..., s_{K-1}])`
 gives each world its own (None entries allowed); `reset()` without a seed continues every
@@ -424,6 +426,7 @@ class MultiRobotVectorEnv(VectorEnv):
         }
         for term in TERMS:
             infos[f"reward_{term}"] = np.zeros((self.num_envs, n))
+        self.reset_infos = {key: v.copy() for key, v in infos.items()}
         return obs, infos
 
     def _reset_world(self, k: int, seed: int | None, options: dict | None) -> np.ndarray:
@@ -507,9 +510,12 @@ class MultiRobotVectorEnv(VectorEnv):
         done_worlds = ended.any(axis=1) & ~self._active.any(axis=1)
         if done_worlds.any():
             final = np.zeros_like(obs)
+            n_wp = self._tasks.index.reshape(k, n)
             for w in np.flatnonzero(done_worlds):
                 final[w] = obs[w]
                 obs[w] = self._reset_world(int(w), None, None)
+                for key, v in self.reset_infos.items():  # the new episode's reset infos
+                    v[w] = n_wp[w] if key == "waypoint_index" else 0
             infos["final_obs"] = final
             infos["_final_obs"] = done_worlds
         return obs, rewards, terminated, truncated, infos

@@ -22,6 +22,13 @@ dummy segments are a small, zero-advantage share of the rollout (shorter with a 
 
 **Seeding.** `seed(s)` makes copy `c` reset with seed `s + c` at the next `reset()`; later
 resets of a copy continue its generator, so a seeded run is reproducible.
+
+**Stepping.** The copies are the worlds of one `mrenv.MultiRobotVectorEnv` (`self.vector`), so
+one step of every copy is one batched `step` with arrays (one dynamics call, one lidar call, one
+observation pass for all copies) and one `features` call for all slots; `self.envs[c]` is copy
+`c`'s `MultiRobotEnv`, kept up to date by the vector env. Slot `c * num_robots + i` is row
+`[c, i]` of the vector env's arrays; a copy whose last robot finished is reset inside that step
+(the vector env's same-step autoreset), its final observations taken from `infos["final_obs"]`.
 """
 
 from __future__ import annotations
@@ -41,15 +48,18 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from baselines.features import EgoFeatures
+from mrenv import OUTCOME_CODES, MultiRobotVectorEnv
 
 
 class MultiRobotVecEnv(VecEnv):
     """`copies` ParallelEnvs (from `make_env()`) as one VecEnv of `copies * num_robots` slots.
 
-    `features` turns raw observations (batched) into the policy's input and maps the policy's
-    actions back (`to_env_action(obs, action)`); `"ego"` (default) uses `EgoFeatures`, None the
-    raw observation and action. `monitor_file` writes one CSV row per robot episode, in SB3's
-    Monitor format (readable by `stable_baselines3.common.monitor.load_results`).
+    `make_env()` must return a new `mrenv.MultiRobotEnv` (not wrapped) on every call, all of one
+    scenario and config. `features` turns raw observations (batched) into the policy's input and
+    maps the policy's actions back (`to_env_action(obs, action)`); `"ego"` (default) uses
+    `EgoFeatures`, None the raw observation and action. `monitor_file` writes one CSV row per
+    robot episode, in SB3's Monitor format (readable by
+    `stable_baselines3.common.monitor.load_results`).
     """
 
     def __init__(self, make_env: Callable[[], Any], copies: int = 1,
@@ -57,9 +67,11 @@ class MultiRobotVecEnv(VecEnv):
                  monitor_file: str | Path | None = None) -> None:
         if copies < 1:
             raise ValueError(f"copies = {copies!r}; allowed: an int >= 1")
-        self.envs = [make_env() for _ in range(copies)]
-        if len({id(e) for e in self.envs}) != copies:
+        envs = [make_env() for _ in range(copies)]
+        if len({id(e) for e in envs}) != copies:
             raise ValueError("make_env() must build a new env on every call")
+        self.vector = MultiRobotVectorEnv.from_envs(envs)
+        self.envs = self.vector.envs
         env0 = self.envs[0]
         self.copies = copies
         self.num_robots = len(env0.possible_agents)
@@ -81,6 +93,7 @@ class MultiRobotVecEnv(VecEnv):
         self._ep_len = np.zeros(n, dtype=np.int64)
         self._contacts = np.zeros(n, dtype=np.int64)
         self._actions = np.zeros((n, 2), dtype=np.float32)
+        self._arrived = OUTCOME_CODES["arrived"]
         self._t_start = time.time()
         self._writer = None
         if monitor_file is not None:
@@ -101,13 +114,9 @@ class MultiRobotVecEnv(VecEnv):
             return raw.astype(np.float32)
         return self.features(raw)
 
-    def _reset_copy(self, c: int, seed: int | None, options: dict | None) -> None:
-        kw: dict[str, Any] = {"seed": seed}
-        if options:
-            kw["options"] = options
-        obs, infos = self.envs[c].reset(**kw)
+    def _start_copy(self, c: int, raw: np.ndarray) -> None:
+        """Copy c began a new episode with raw observations `raw` (N, D)."""
         sl = self._slots(c)
-        raw = np.stack([obs[a] for a in self.agents])
         self._raw[sl.start:sl.stop] = raw
         self._obs[sl.start:sl.stop] = self._transform(raw)
         self._alive[sl.start:sl.stop] = True
@@ -115,8 +124,6 @@ class MultiRobotVecEnv(VecEnv):
         self._ep_return[sl.start:sl.stop] = 0.0
         self._ep_len[sl.start:sl.stop] = 0
         self._contacts[sl.start:sl.stop] = 0
-        for j, a in zip(sl, self.agents):
-            self.reset_infos[j] = dict(infos.get(a, {}))
 
     # --- VecEnv API -----------------------------------------------------------------------
     def seed(self, seed: int | None = None) -> Sequence[int | None]:
@@ -127,9 +134,14 @@ class MultiRobotVecEnv(VecEnv):
         return self._seeds
 
     def reset(self) -> VecEnvObs:
+        n = self.num_robots
+        seeds = [self._seeds[c * n] for c in range(self.copies)]
+        options = next((o for o in self._options if o), None)
+        obs, infos = self.vector.reset(seed=seeds, options=options)
         for c in range(self.copies):
-            j = c * self.num_robots
-            self._reset_copy(c, self._seeds[j], self._options[j])
+            self._start_copy(c, obs[c])
+            for j, i in zip(self._slots(c), range(n)):
+                self.reset_infos[j] = self.vector.agent_info(infos, c, i)
         self._reset_seeds()
         self._reset_options()
         return self._obs.copy()
@@ -138,55 +150,68 @@ class MultiRobotVecEnv(VecEnv):
         self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
 
     def step_wait(self) -> VecEnvStepReturn:
-        n = self.num_envs
+        n, nr = self.num_envs, self.num_robots
+        live = self._alive.copy()
+        env_act = np.zeros((n, 2), dtype=np.float32)  # rows of finished robots are ignored
+        if self.features is not None:
+            if live.all():
+                env_act[:] = self.features.to_env_action(self._raw, self._actions)
+            elif live.any():
+                env_act[live] = self.features.to_env_action(self._raw[live], self._actions[live])
+        else:
+            env_act[live] = np.clip(self._actions[live], -1.0, 1.0)
+        obs, rew, term, trunc, info = self.vector.step(env_act.reshape(self.copies, nr, 2))
+        reset_mask = info.get("_final_obs")
+        raw_all = obs.reshape(n, -1)
+        if reset_mask is not None:  # the copies that reset: their step ended in final_obs
+            raw_all = raw_all.copy()
+            for c in np.flatnonzero(reset_mask):
+                raw_all[c * nr:(c + 1) * nr] = info["final_obs"][c]
+        stepped = np.flatnonzero(live)
+        rew_f, term_f, trunc_f = rew.reshape(-1), term.reshape(-1), trunc.reshape(-1)
+        contacts = (info["contacts_robot"] + info["contacts_static"]).reshape(-1)
+        outcome = info["outcome"].reshape(-1)
         rewards = np.zeros(n, dtype=np.float32)
+        rewards[stepped] = rew_f[stepped]
+        self._ep_return[stepped] += rew_f[stepped]
+        self._ep_len[stepped] += 1
+        self._contacts[stepped] += contacts[stepped]
+        self._raw[stepped] = raw_all[stepped]
+        feats = self._transform(raw_all[stepped]) if len(stepped) else None
+        if feats is not None:
+            self._obs[stepped] = feats
         dones = np.zeros(n, dtype=bool)
         infos: list[dict[str, Any]] = [{} for _ in range(n)]
         zero = np.zeros(self.observation_space.shape, dtype=np.float32)
-        for c in range(self.copies):
-            env = self.envs[c]
-            sl = self._slots(c)
-            live = [j for j in sl if self._alive[j]]
-            if self.features is not None and live:
-                env_act = self.features.to_env_action(self._raw[live], self._actions[live])
-            else:
-                env_act = np.clip(self._actions[live], -1.0, 1.0)
-            acts = {self.agents[j - sl.start]: env_act[k] for k, j in enumerate(live)}
-            obs, rew, term, trunc, info = env.step(acts)
-            stepped = [j for j in live if self.agents[j - sl.start] in rew]
-            raw = np.stack([obs[self.agents[j - sl.start]] for j in stepped]) if stepped else None
-            feats = self._transform(raw) if raw is not None else None
-            for k, j in enumerate(stepped):
-                a = self.agents[j - sl.start]
-                rewards[j] = rew[a]
-                self._ep_return[j] += rew[a]
-                self._ep_len[j] += 1
-                inf = dict(info[a])
-                self._contacts[j] += sum(inf.get("contacts", {}).values())
-                self._raw[j] = raw[k]
-                self._obs[j] = feats[k]
-                if term[a] or trunc[a]:
-                    dones[j] = True
-                    inf["terminal_observation"] = feats[k].copy()
-                    inf["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
-                    success = inf.get("outcome") == "arrived" and self._contacts[j] == 0
-                    inf["is_success"] = bool(success)
-                    ep = {"r": round(float(self._ep_return[j]), 6), "l": int(self._ep_len[j]),
-                          "t": round(time.time() - self._t_start, 6)}
-                    inf["episode"] = ep
-                    if self._writer is not None:
-                        self._writer.write_row({**ep, "is_success": int(success),
-                                                "outcome": inf.get("outcome"), "robot": a})
-                    self._alive[j] = False
-                    self._obs[j] = zero
-                infos[j] = inf
-            for j in sl:
-                if not self._alive[j] and not dones[j]:
-                    infos[j] = {"waiting": True}
-                    self._waiting[j] = True
-            if not env.agents:
+        for k, j in enumerate(stepped.tolist()):
+            c, i = divmod(j, nr)
+            inf = self.vector.agent_info(info, c, i)
+            if term_f[j] or trunc_f[j]:
+                dones[j] = True
+                inf["terminal_observation"] = feats[k].copy()
+                inf["TimeLimit.truncated"] = bool(trunc_f[j] and not term_f[j])
+                success = outcome[j] == self._arrived and self._contacts[j] == 0
+                inf["is_success"] = bool(success)
+                ep = {"r": round(float(self._ep_return[j]), 6), "l": int(self._ep_len[j]),
+                      "t": round(time.time() - self._t_start, 6)}
+                inf["episode"] = ep
+                if self._writer is not None:
+                    self._writer.write_row({**ep, "is_success": int(success),
+                                            "outcome": inf.get("outcome"),
+                                            "robot": self.agents[i]})
+                self._alive[j] = False
+                self._obs[j] = zero
+            infos[j] = inf
+        for j in np.flatnonzero(~self._alive & ~dones).tolist():
+            infos[j] = {"waiting": True}
+            self._waiting[j] = True
+        if reset_mask is not None:
+            for c in np.flatnonzero(reset_mask).tolist():
+                sl = self._slots(c)
                 waited = [j for j in sl if self._waiting[j]]
-                self._reset_copy(c, None, None)
+                self._start_copy(c, obs[c])
+                for j, i in zip(sl, range(nr)):
+                    self.reset_infos[j] = self.vector.agent_info(self.vector.reset_infos, c, i)
                 for j in waited:
                     dones[j] = True
                     infos[j] = {"waiting": True, "terminal_observation": zero.copy(),
@@ -194,15 +219,13 @@ class MultiRobotVecEnv(VecEnv):
         return self._obs.copy(), rewards, dones, infos
 
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        self.vector.close()
         if self._writer is not None:
             self._writer.close()
             self._writer = None
 
     def _target_envs(self, indices: VecEnvIndices) -> list[Any]:
         return [self.envs[j // self.num_robots] for j in self._get_indices(indices)]
-
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """The attribute of the ParallelEnv behind each slot."""
         return [getattr(e, attr_name) for e in self._target_envs(indices)]
