@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
@@ -46,6 +47,14 @@ NOISE_SIGMAS = 8.0
 
 
 _PROBE_CACHE: dict[Any, tuple[np.ndarray, np.ndarray, float, float]] = {}
+
+COMPILED = os.environ.get("MRENV_COMPILED", "1") != "0"
+"""Whether new envs run the compiled (numba) step pieces: the lidar kernel (`mrenv.raycast`),
+the ideal link's peer rows, the observation rows and the reward terms (`mrenv.kernels`); the
+environment variable `MRENV_COMPILED=0` selects the numpy code, which gives the same episodes."""
+_OBS_OFFSETS = {"time": 0, "position": 1, "velocity": 3, "acceleration": 5, "heading": 7,
+                "omega": 9, "body": 10, "limits": 14, "waypoints": 18}
+"""Where `mrenv.kernels.observation_rows` writes each field (the layout's first fields)."""
 
 
 def _probe_extent(probe: Any, specs: tuple[RobotSpec, ...]
@@ -224,7 +233,8 @@ class MultiRobotEnv(ParallelEnv):
         self.n = cfg.num_robots
         self.possible_agents = [f"robot_{i}" for i in range(self.n)]
         self.agent_index = {a: i for i, a in enumerate(self.possible_agents)}
-        self.lidar = Lidar(cfg.lidar, cfg.dt)
+        self.compiled = COMPILED
+        self.lidar = Lidar(cfg.lidar, cfg.dt, compiled=self.compiled)
         self.layout = ObservationLayout(
             num_waypoints=cfg.num_waypoints_obs,
             num_rays=cfg.lidar.num_rays,
@@ -259,6 +269,20 @@ class MultiRobotEnv(ParallelEnv):
         self._obs_template[:, sl["body"]] = np.column_stack((self._extent, self._is_box,
                                                              self._radius))
         self._obs_template[:, sl["limits"]] = self._limits
+        if any(sl[k].start != v for k, v in _OBS_OFFSETS.items()):  # pragma: no cover
+            raise RuntimeError("ObservationLayout changed: update mrenv.kernels.observation_rows")
+        self._reward_weights = np.array([getattr(cfg.reward, t) for t in TERMS])
+        self._max_tol = max(cfg.waypoint_tolerance, cfg.goal_tolerance)
+        self._kernels: Any = None
+        if self.compiled:
+            from mrenv import kernels
+
+            self._kernels = kernels
+        self._holonomic_kernel = self.compiled and bool(self.dynamics.holonomic.all())
+        self._no_dd = (np.zeros((cfg.substeps, 0, 2)), np.zeros((cfg.substeps, 0)))
+        self._all_idx = list(range(self.n))
+        self._peer_shape = np.zeros((self.n, self.layout.slices["peers"].stop
+                                     - self.layout.slices["peers"].start))
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.agents: list[str] = []
         self.overlays: dict[str, Any] = {}
@@ -402,7 +426,11 @@ class MultiRobotEnv(ParallelEnv):
         self.scan = np.full((n, cfg.lidar.num_rays), cfg.lidar.range)
         self.scan_time = -math.inf
         self.last_actions = np.zeros((n, 2))
-        self._prev_dist = self.tasks.distance(self.pos)
+        self._target = self.tasks.target()  # current waypoints, until one is reached
+        self._waypoint_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._state: np.ndarray | None = None  # the world's state after the last step
+        self._scene: tuple | None = None  # see scene_primitives
+        self._prev_dist = self._distance()
         self.agents = list(self.possible_agents)
         self.overlays = {}
         self._sense()
@@ -421,17 +449,22 @@ class MultiRobotEnv(ParallelEnv):
         if self._ignore_inactive and not self.active.all():  # drop finished robots' actions
             actions = {agent: act for agent, act in actions.items()
                        if agent not in self.agent_index or self.active[self.agent_index[agent]]}
-        idx = [self.agent_index.get(agent, -1) for agent in actions]
-        out = np.zeros((self.n, 2))
-        if idx and min(idx) >= 0 and self.active[idx].all():
+        index = self.agent_index
+        idx = [index.get(agent, -1) for agent in actions]
+        if idx and min(idx) >= 0 and (len(self.agents) == self.n or self.active[idx].all()):
             try:  # fast path: one conversion and one check for the whole team
                 stacked = np.array(list(actions.values()), dtype=np.float64)
             except (TypeError, ValueError):
                 stacked = None
             if (stacked is not None and stacked.shape == (len(idx), 2)
                     and np.isfinite(stacked).all()):
-                out[idx] = stacked
+                if idx == self._all_idx:  # every robot, in order
+                    out = stacked
+                else:
+                    out = np.zeros((self.n, 2))
+                    out[idx] = stacked
                 return np.clip(out, -1.0, 1.0)
+        out = np.zeros((self.n, 2))
         for agent, act in actions.items():  # slow path: find and name the bad entry
             i = self.agent_index.get(agent)
             if i is None:
@@ -477,12 +510,22 @@ class MultiRobotEnv(ParallelEnv):
     def _simulate(self, acts: np.ndarray) -> None:
         """Physics over one control period under the clipped actions; updates the kinematics."""
         cfg = self.config
-        cmd = self.dynamics.commands(acts)
-        v_start = self.vel.copy()
-        state = self.world.read_state()
-        accel, dd_vel, dd_omega = self.dynamics.plan_step(state, cmd, cfg.dt, cfg.substeps)
+        v_start = self.vel  # never written to: `read_state` returns a new array
+        # the world's state is the one read after the last step (nothing moves the bodies
+        # between steps but `_retire`, which drops it)
+        state = self._state
+        if state is None:
+            state = self.world.read_state()
+        if self._holonomic_kernel:
+            accel = self._kernels.holonomic_accel(acts, state[:, 3:5], self.dynamics.max_accel,
+                                                  self.dynamics.max_speed, cfg.dt,
+                                                  np.empty((self.n, 2)))
+            dd_vel, dd_omega = self._no_dd
+        else:
+            cmd = self.dynamics.commands(acts)
+            accel, dd_vel, dd_omega = self.dynamics.plan_step(state, cmd, cfg.dt, cfg.substeps)
         self.world.step(accel, dd_vel, dd_omega)
-        state = self.world.read_state()
+        state = self._state = self.world.read_state()
         self.heading = state[:, 0]
         self.pos = state[:, 1:3]
         self.vel = state[:, 3:5]
@@ -496,7 +539,10 @@ class MultiRobotEnv(ParallelEnv):
         """Contacts that began during the step: logged, counted per robot and returned."""
         new_robot = np.zeros(self.n, dtype=np.int64)
         new_static = np.zeros(self.n, dtype=np.int64)
-        for c in self.world.pop_contacts():
+        popped = self.world.pop_contacts()
+        if not popped:
+            return _Contacts(new_robot, new_static)
+        for c in popped:
             self.contact_log.append((self.time, c.a, c.b))
             if c.is_static:
                 new_static[c.a] += 1
@@ -507,32 +553,55 @@ class MultiRobotEnv(ParallelEnv):
         self.static_contacts += new_static
         return _Contacts(new_robot, new_static)
 
+    def _distance(self) -> np.ndarray:
+        """`tasks.distance(pos)`, from the cached current waypoints."""
+        tgt, pos = self._target, self.pos
+        return np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
+
     def _tasks(self) -> _Progress:
         """Advance every active robot past the waypoints it reached."""
-        dist_old = self.tasks.distance(self.pos)
-        reached = self.tasks.update(self.pos, self.time, self.active, dist_old)
-        reached_goal = self.tasks.done & self.active
-        target_t = self.tasks.target()[:, 2]
-        late = self.active & ~self.tasks.done & (self.time > target_t)
+        tasks = self.tasks
+        dist_old = self._distance()
+        if (dist_old <= self._max_tol).any():  # else no waypoint can be reached: skip update
+            reached = tasks.update(self.pos, self.time, self.active, dist_old)
+        else:
+            reached = np.zeros(self.n, dtype=np.int64)
+        self._moved_on = bool(reached.any())
+        if self._moved_on:
+            self._target = tasks.target()
+            self._waypoint_rows = None
+        done = tasks.index >= tasks.count  # tasks.done
+        reached_goal = done & self.active
+        late = self.active & ~done & (self.time > self._target[:, 2])
         return _Progress(dist_old, reached, reached_goal, late)
 
     def _rewards(self, acts: np.ndarray, contacts: _Contacts,
                  progress: _Progress) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """Reward terms and their weighted sum per robot (rows of inactive robots are unused)."""
         cfg = self.config
-        terms = reward_terms(self._prev_dist, progress.dist_old, progress.reached,
-                             progress.reached_goal, contacts.robot + contacts.static,
-                             progress.late, acts, cfg.dt)
-        total = total_reward(terms, cfg.reward)
-        self._prev_dist = self.tasks.distance(self.pos)  # to the waypoint now current
+        if self._kernels is not None:
+            table = np.empty((len(TERMS) + 1, self.n))
+            self._kernels.reward_table(self._prev_dist, progress.dist_old, progress.reached,
+                                       progress.reached_goal, contacts.robot + contacts.static,
+                                       progress.late, acts, cfg.dt, self._reward_weights, table)
+            terms = dict(zip(TERMS, table))
+            total = table[len(TERMS)]
+        else:
+            terms = reward_terms(self._prev_dist, progress.dist_old, progress.reached,
+                                 progress.reached_goal, contacts.robot + contacts.static,
+                                 progress.late, acts, cfg.dt)
+            total = total_reward(terms, cfg.reward)
+        # to the waypoint now current: the same as dist_old unless a robot moved on
+        self._prev_dist = self._distance() if self._moved_on else progress.dist_old
         return terms, total
 
     def _terminations(self, contacts: _Contacts, progress: _Progress) -> _Ends:
         """Who ends this step and why; sets their outcome."""
         cfg = self.config
         terminated = progress.reached_goal.copy()
-        for i in np.flatnonzero(progress.reached_goal):
-            self.outcome[i] = "arrived"
+        if self._moved_on:
+            for i in np.flatnonzero(progress.reached_goal):
+                self.outcome[i] = "arrived"
         if cfg.collision_terminates:
             crashed = (self.active & ~progress.reached_goal
                        & ((contacts.robot + contacts.static) > 0))
@@ -554,22 +623,28 @@ class MultiRobotEnv(ParallelEnv):
     ]:
         """The per-agent dicts `step` returns, for the robots that stepped."""
         obs = self._observe(stepping)
-        rewards, terms_out, truncs, infos = {}, {}, {}, {}
-        terms_l = {k: v.tolist() for k, v in terms.items()}
+        agents = self.possible_agents
+        steps = stepping.tolist()
+        names = [agents[i] for i in steps]
         rewards_l = rewards_arr.tolist()
-        for i in stepping:
-            agent = self.possible_agents[i]
-            rewards[agent] = rewards_l[i]
-            terms_out[agent] = bool(ends.terminated[i])
-            truncs[agent] = bool(ends.truncated[i])
-            infos[agent] = self._info(i, terms_l, contacts.robot[i], contacts.static[i])
+        term_l = ends.terminated.tolist()
+        trunc_l = ends.truncated.tolist()
+        rewards = {a: rewards_l[i] for a, i in zip(names, steps)}
+        terms_out = {a: term_l[i] for a, i in zip(names, steps)}
+        truncs = {a: trunc_l[i] for a, i in zip(names, steps)}
+        infos = self._infos(names, steps, terms, contacts)
         return obs, rewards, terms_out, truncs, infos
 
     def _retire(self, ends: _Ends) -> None:
         """Robots that ended leave `agents` and the physics."""
-        for i in np.flatnonzero(ends.terminated | ends.truncated):
+        ended = ends.terminated | ends.truncated
+        if not ended.any():
+            return
+        for i in np.flatnonzero(ended):
             self.active[i] = False
             self.world.remove_robot(int(i))
+        self._state = None  # removal parks the bodies: read the state afresh
+        self._scene = None  # and the lidar no longer sees them
         self.agents = [a for a in self.agents if self.active[self.agent_index[a]]]
 
     # --- sensing and observations -------------------------------------------------------------
@@ -577,19 +652,24 @@ class MultiRobotEnv(ParallelEnv):
         """What the lidar sees now: (segments (S, 4), their owners (S,), circles (C, 3), their
         owners (C,)); the static scene (owner -1) plus every active robot's footprint (owner:
         the robot's index). Arrays may be shared with the env: do not write to them."""
-        act = self.active
-        ci = np.flatnonzero(self._circle_robot & act)
-        n_sc = len(self._static_circles)
-        circles = np.empty((n_sc + len(ci), 3))
-        circles[:n_sc] = self._static_circles
+        scene = self._scene
+        if scene is None:  # the parts that change only when a robot leaves
+            act = self.active
+            ci = np.flatnonzero(self._circle_robot & act)
+            n_sc = len(self._static_circles)
+            fixed = np.empty((n_sc + len(ci), 3))
+            fixed[:n_sc] = self._static_circles
+            fixed[n_sc:, 2] = self._radius[ci]
+            circ_owner = np.concatenate((self._static_circle_owner, ci))
+            bi = np.flatnonzero(~self._circle_robot & act)
+            seg_owner = np.concatenate((self._static_segment_owner, np.repeat(bi, 4)))
+            scene = self._scene = (ci, n_sc, fixed, circ_owner, bi, seg_owner,
+                                   0.5 * self._extent[bi, 0], 0.5 * self._extent[bi, 1])
+        ci, n_sc, fixed, circ_owner, bi, seg_owner, half_l, half_w = scene
+        circles = fixed.copy()
         circles[n_sc:, 0:2] = self.pos[ci]
-        circles[n_sc:, 2] = self._radius[ci]
-        circ_owner = np.concatenate((self._static_circle_owner, ci))
         if self._all_circles:
             return self._static_segments, self._static_segment_owner, circles, circ_owner
-        bi = np.flatnonzero(~self._circle_robot & act)
-        half_l = 0.5 * self._extent[bi, 0]
-        half_w = 0.5 * self._extent[bi, 1]
         c, s = np.cos(self.heading[bi]), np.sin(self.heading[bi])
         corners = np.stack([
             self.pos[bi] + np.column_stack((sx * half_l * c - sy * half_w * s,
@@ -598,27 +678,59 @@ class MultiRobotEnv(ParallelEnv):
         ], axis=1)  # (B, 4, 2)
         box_segs = np.concatenate((corners, np.roll(corners, -1, axis=1)), axis=2).reshape(-1, 4)
         segs = np.vstack((self._static_segments, box_segs))
-        seg_owner = np.concatenate((self._static_segment_owner, np.repeat(bi, 4)))
         return segs, seg_owner, circles, circ_owner
 
     def _sense(self) -> None:
         if self.lidar.due(self.time, self.scan_time):
-            idx = np.flatnonzero(self.active)
-            if len(idx):
-                segs, so, circles, co = self.scene_primitives()
-                # owner ids must be relative to the scanning subset
-                remap = np.full(self.n + 1, -1)
-                remap[idx] = np.arange(len(idx))
-                so_r = np.where(so >= 0, remap[so], -1)
-                co_r = np.where(co >= 0, remap[co], -1)
-                self.scan[idx] = self.lidar.scan(self.pos[idx], self.heading[idx], segs, circles,
-                                                 so_r, co_r, self.np_random)
+            segs, so, circles, co = self.scene_primitives()
+            if self.active.all():  # owners are the robots' indices, as the scan numbers them
+                self.scan[:] = self.lidar.scan(self.pos, self.heading, segs, circles, so, co,
+                                               self.np_random)
+            else:
+                idx = np.flatnonzero(self.active)
+                if len(idx):
+                    self.scan[idx] = self.lidar.scan(self.pos[idx], self.heading[idx], segs,
+                                                     circles, so, co, self.np_random,
+                                                     self_id=idx)
             self.scan_time = self.time
         self.link.update(self.time, self.pos, self.vel, self.acc, self.active, self.np_random)
 
+    def _upcoming(self) -> np.ndarray:
+        """`tasks.upcoming(time, K)`: x, y and valid change only when a waypoint is reached,
+        so they are cached, and only the time left is recomputed."""
+        cached = self._waypoint_rows
+        if cached is None:
+            base = self.tasks.upcoming(0.0, self.layout.num_waypoints)  # time left = stamp
+            cached = self._waypoint_rows = (base, base[..., 3] > 0.0, base[..., 2].copy())
+        base, valid, stamp = cached
+        out = base.copy()
+        np.subtract(stamp, self.time, out=out[..., 2], where=valid)  # invalid rows stay 0
+        return out
+
     def _observe(self, idx: np.ndarray) -> dict[str, np.ndarray]:
-        lay, sl = self.layout, self.layout.slices
+        kern = self._kernels
         n = self.n
+        if kern is not None:
+            o32 = np.empty((n, self.layout.size), dtype=np.float32)
+            link = self.link
+            now = link._now if link.ideal else None
+            if now is not None and now[1] is self.pos and now[2] is self.vel \
+                    and now[3] is self.acc:  # the ideal link's rows, inside the same loop
+                peers, active, sending, peer_age = self._peer_shape, now[4], now[5], \
+                    self.time - now[0]
+            else:
+                peers = link.rows(self.time, self.pos).reshape(n, -1)
+                active = sending = self.active
+                peer_age = 0.0
+            kern.observation_rows(self._obs_template, self.time, self.pos, self.vel, self.acc,
+                                  np.cos(self.heading), np.sin(self.heading), self.omega,
+                                  self._upcoming().reshape(n, -1), self.scan,
+                                  self.time - self.scan_time, peers, peers is self._peer_shape,
+                                  active, sending, self._extent, self._is_box, peer_age,
+                                  self._obs_low, self._obs_high, o32)
+            agents = self.possible_agents
+            return {agents[i]: o32[i] for i in idx.tolist()}
+        lay, sl = self.layout, self.layout.slices
         o = self._obs_template.copy()  # body and limits never change
         o[:, sl["time"]] = self.time
         o[:, sl["position"]] = self.pos
@@ -631,13 +743,40 @@ class MultiRobotEnv(ParallelEnv):
         o[:, sl["waypoints"]] = self.tasks.upcoming(self.time, lay.num_waypoints).reshape(n, -1)
         o[:, sl["lidar"]] = self.scan
         o[:, sl["lidar_age"]] = self.time - self.scan_time
-        o[:, sl["peers"]] = self.link.rows(self.time, self.pos).reshape(n, -1)
+        o[:, sl["peers"]] = self.link.rows(self.time, self.pos, compiled=False).reshape(n, -1)
         # inside the observation space by construction, up to the link noise's Gaussian tails
         # and a robot pushed through a wall
         np.maximum(o, self._obs_low, out=o)
         np.minimum(o, self._obs_high, out=o)
         o32 = o.astype(np.float32)
         return {self.possible_agents[i]: o32[i] for i in idx}
+
+    def _infos(self, names: list[str], steps: list[int], terms: dict[str, np.ndarray],
+               contacts: _Contacts) -> dict[str, dict[str, Any]]:
+        """`_info` of every agent that stepped, from lists built once for all of them."""
+        time = self.time
+        outcome = self.outcome
+        wp = self.tasks.index.tolist()
+        rc = contacts.robot.tolist()
+        sc = contacts.static.tolist()
+        cols = [v.tolist() for v in terms.values()]
+        if self._flat_info:
+            keys = [f"reward_{t}" for t in TERMS]
+            ftime = float(time)
+            infos = {}
+            for a, i in zip(names, steps):
+                info = {"time": ftime, "outcome": OUTCOME_CODES[outcome[i]],
+                        "waypoint_index": wp[i], "contacts_robot": rc[i],
+                        "contacts_static": sc[i]}
+                for key, col in zip(keys, cols):
+                    info[key] = col[i]
+                infos[a] = info
+            return infos
+        term_names = list(terms)
+        return {a: {"time": time, "outcome": outcome[i], "waypoint_index": wp[i],
+                    "contacts": {"robot": rc[i], "static": sc[i]},
+                    "reward_terms": dict(zip(term_names, [col[i] for col in cols]))}
+                for a, i in zip(names, steps)}
 
     def _info(self, i: int, terms: dict[str, list[float]] | None, robot_c: int = 0,
               static_c: int = 0) -> dict[str, Any]:
@@ -754,4 +893,12 @@ class MultiRobotEnv(ParallelEnv):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = None
+        state["_kernels"] = None  # a module: imported again on unpickling
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.__dict__.get("compiled"):
+            from mrenv import kernels
+
+            self._kernels = kernels

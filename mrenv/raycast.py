@@ -182,6 +182,29 @@ def cast_rays_world(
                            out=out)
 
 
+_ONE_WORLD: dict[tuple[int, int, int], tuple[np.ndarray, np.ndarray, np.ndarray,
+                                            np.ndarray]] = {}
+
+
+def scan_one_world(origins: np.ndarray, dirs: np.ndarray, self_id: np.ndarray | None,
+                   max_range: float, segments: np.ndarray, segment_owner: np.ndarray,
+                   circles: np.ndarray, circle_owner: np.ndarray) -> np.ndarray:
+    """`cast_rays_world` without its conversions and checks, for the env's own arrays: float64
+    origins (M, 2), dirs (M, 2, R), segments (S, 4), circles (C, 3), int64 owners and ids
+    (None: 0 .. M-1); other dtypes would compile another specialisation of the kernel."""
+    m, s, c = len(origins), len(segments), len(circles)
+    fixed = _ONE_WORLD.get((m, s, c))
+    if fixed is None:  # the world index, default ids and offsets of this size, made once
+        if len(_ONE_WORLD) > 1024:
+            _ONE_WORLD.clear()
+        fixed = _ONE_WORLD[(m, s, c)] = (np.zeros(m, dtype=np.int64), np.arange(m),
+                                          np.array([0, s]), np.array([0, c]))
+    world, ids, seg_off, circ_off = fixed
+    return _kernel(origins, dirs, world, ids if self_id is None else self_id, max_range,
+                   segments, seg_off, segment_owner, circles, circ_off, circle_owner,
+                   np.empty((m, dirs.shape[2])))
+
+
 def ray_dirs(angles: np.ndarray) -> np.ndarray:
     """(M, 2, R) unit directions (cos, sin) of absolute ray angles (M, R)."""
     return np.stack((np.cos(angles), np.sin(angles)), axis=1)

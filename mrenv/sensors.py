@@ -1,14 +1,16 @@
-"""Sensors: a batched numpy 2D lidar and the peer-state link.
+"""Sensors: a 2D lidar (compiled ray cast, numpy reference) and the peer-state link.
 
-The lidar holds only its settings; `cast` intersects every ray of every robot with every segment
-and circle of the scene at once (one broadcast per primitive kind). It agrees with pymunk's
-`segment_query_first` (tests/mrenv/test_lidar.py) and is several times faster than calling it per
-ray.
+The lidar holds only its settings; `Lidar.scan` intersects every ray of every robot with every
+segment and circle of the scene in one call of the compiled kernel `mrenv.raycast` (numba).
+`cast_rays` is the numpy reference (one broadcast per primitive kind), bit-identical to the
+kernel on this machine. Both agree with pymunk's `segment_query_first`
+(tests/mrenv/test_lidar.py) and are many times faster than calling it per ray.
 """
 
 from __future__ import annotations
 
 import math
+from types import ModuleType
 
 import numpy as np
 
@@ -85,14 +87,20 @@ def cast_rays(
 
 
 class Lidar:
-    """Per-robot 2D lidar: settings, ray directions, scan timing and noise."""
+    """Per-robot 2D lidar: settings, ray directions, scan timing and noise.
 
-    def __init__(self, cfg: LidarConfig, dt: float) -> None:
+    `compiled=False` casts with the numpy reference `cast_rays` instead of the numba kernel
+    (same ranges; for measurements and machines where numba is unwanted).
+    """
+
+    def __init__(self, cfg: LidarConfig, dt: float, compiled: bool = True) -> None:
         self.cfg = cfg
         self.angles = ray_angles(cfg)
         self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
         self.dt = dt
-        self._dirs: tuple[np.ndarray, np.ndarray] | None = None
+        self.compiled = compiled
+        self._cast = _raycast().scan_one_world if compiled else None
+        self._dirs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def due(self, time: float, last_scan_time: float) -> bool:
         """Whether a new scan is taken at `time` (every step when rate_hz is None)."""
@@ -109,19 +117,33 @@ class Lidar:
         segment_owner: np.ndarray,
         circle_owner: np.ndarray,
         rng: np.random.Generator,
+        self_id: np.ndarray | None = None,
     ) -> np.ndarray:
         """Ranges (N, num_rays), with range noise, clipped to [0, range], and ray dropout (a
-        dropped ray returns `range`, as if it hit nothing)."""
-        theta = headings[:, None] + self.angles[None, :]
+        dropped ray returns `range`, as if it hit nothing).
+
+        Robot m's rays skip the primitives whose owner is `self_id[m]` (default m: owners
+        numbered within `positions`)."""
         cached = self._dirs
         if cached is not None and cached[0].shape == headings.shape and \
-                np.array_equal(cached[0], headings):
-            dirs = cached[1]  # holonomic robots never turn: their ray directions stay put
+                (cached[0] == headings).all():
+            theta, dirs = cached[1], cached[2]  # holonomic robots never turn: rays stay put
         else:
+            theta = headings[:, None] + self.angles[None, :]
             dirs = np.stack((np.cos(theta), np.sin(theta)), axis=1)
-            self._dirs = (headings.copy(), dirs)
-        ranges = cast_rays(positions, theta, self.cfg.range, segments, circles,
-                           segment_owner, circle_owner, dirs=dirs)
+            self._dirs = (headings.copy(), theta, dirs)
+        if self._cast is not None:
+            ranges = self._cast(positions, dirs, self_id, float(self.cfg.range),
+                                               segments, segment_owner, circles, circle_owner)
+        else:
+            if self_id is not None:  # owners -> indices within `positions`
+                remap = {int(j): m for m, j in enumerate(self_id)}
+                segment_owner = np.array([remap.get(int(j), -1) for j in segment_owner],
+                                         dtype=np.int64)
+                circle_owner = np.array([remap.get(int(j), -1) for j in circle_owner],
+                                        dtype=np.int64)
+            ranges = cast_rays(positions, theta, self.cfg.range, segments, circles,
+                               segment_owner, circle_owner, dirs=dirs)
         if self.cfg.noise_std > 0.0:
             hit = ranges < self.cfg.range
             noise = rng.normal(0.0, self.cfg.noise_std, size=ranges.shape)
@@ -130,6 +152,13 @@ class Lidar:
             ranges = np.where(rng.random(ranges.shape) < self.cfg.dropout, self.cfg.range,
                               ranges)
         return ranges
+
+
+def _raycast() -> ModuleType:
+    """`mrenv.raycast`, imported by the first compiled lidar (it imports numba)."""
+    from mrenv import raycast
+
+    return raycast
 
 
 # Columns of one peer message / observation row.
@@ -222,12 +251,22 @@ class PeerLink:
         self.pending = keep
         self.have &= sending[None, :]
 
-    def rows(self, time: float, pos: np.ndarray) -> np.ndarray:
-        """(N, max_peers, len(PEER_FIELDS)) rows: each receiver's nearest heard peers first."""
+    def rows(self, time: float, pos: np.ndarray, compiled: bool = True) -> np.ndarray:
+        """(N, max_peers, len(PEER_FIELDS)) rows: each receiver's nearest heard peers first.
+
+        The ideal link's rows come from a compiled loop (`mrenv.kernels.peer_rows_ideal`;
+        `compiled=False`: the numpy code, the same rows)."""
         n, k = self.n, self.cfg.max_peers
         out = np.zeros((n, k, len(PEER_FIELDS)))
         kk = min(k, n)
         recv = np.arange(n)[:, None]
+        if self.ideal and compiled:  # the same rows from one compiled loop
+            t_sent, p, v, a, active, sending = self._now
+            from mrenv.kernels import peer_rows_ideal
+
+            peer_rows_ideal(pos, p, v, a, active, sending, self.extents, self.is_box, time - t_sent,
+                            out)
+            return out
         if self.ideal:  # every active robot hears every other one's current state
             t_sent, p, v, a, active, sending = self._now
             have = sending[None, :] & active[:, None]
