@@ -121,13 +121,15 @@ class MrenvClass(TaskClass):
         if key not in batch.keys(True):
             return {}
         info = batch.get(key)
-        ended = batch.get(("next", GROUP, "done")).squeeze(-1) & batch.get((GROUP, "mask"))
+        active = batch.get((GROUP, "mask"), None)
+        if active is None:
+            return {}
+        ended = batch.get(("next", GROUP, "done")).squeeze(-1) & active
         out: dict[str, float] = {}
-        if ended.any():
+        if ended.any() and "outcome" in info.keys():
             arrived = info.get("outcome")[ended] == OUTCOME_CODES["arrived"]
             out["mrenv/arrived"] = float(arrived.float().mean())
-        active = batch.get((GROUP, "mask"))
-        if active.any():
+        if active.any() and {"contacts_robot", "contacts_static"} <= set(info.keys()):
             contacts = info.get("contacts_robot") + info.get("contacts_static")
             out["mrenv/contacts_per_step"] = float(contacts[active].float().mean())
         return out

@@ -46,7 +46,16 @@ FORCED = {"info_format": "flat", "inactive_actions": "ignore"}
 """Env options `make_env` sets: TorchRL needs numeric infos and sends every robot's action."""
 
 
+_WRAPPER: Any = None
+
+
 def _import_wrapper() -> Any:
+    """`PettingZooWrapper` with direct `agents` / `possible_agents` properties (TorchRL reads
+    `self.agents` for every robot at every step, and its generic attribute forwarding lists the
+    module's `dir()` each time: ~0.25 ms a read, a third of a 12-robot step)."""
+    global _WRAPPER
+    if _WRAPPER is not None:
+        return _WRAPPER
     try:
         from torchrl.envs import PettingZooWrapper
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -54,7 +63,35 @@ def _import_wrapper() -> Any:
             "mrenv.integrations.torchrl needs TorchRL: pip install 'mrenv[marl]' "
             f"(import failed: {exc})"
         ) from exc
-    return PettingZooWrapper
+
+    class MrenvPettingZooWrapper(PettingZooWrapper):
+        """TorchRL's `PettingZooWrapper`, with the agent lists read straight from the env."""
+
+        @property
+        def agents(self) -> list[str]:
+            return self._env.agents
+
+        @property
+        def possible_agents(self) -> list[str]:
+            return self._env.possible_agents
+
+    _WRAPPER = MrenvPettingZooWrapper
+    return _WRAPPER
+
+
+def wrap(parallel_env: Any, *, return_state: bool = False, device: str = "cpu",
+         seed: int | None = None) -> PettingZooWrapper:
+    """Any PettingZoo ParallelEnv whose robots may leave (e.g. an `mrenv` env built with
+    `inactive_actions="ignore"` and `info_format="flat"`) as a TorchRL env with the agent mask
+    and per-robot done (`use_mask=True, done_on_any=False`)."""
+    wrapper_cls = _import_wrapper()
+    with warnings.catch_warnings():
+        # TorchRL warns that it is tested against another PettingZoo version
+        warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested",
+                                category=UserWarning)
+        return wrapper_cls(env=parallel_env, return_state=return_state, use_mask=True,
+                           done_on_any=False, categorical_actions=True, seed=seed,
+                           device=device)
 
 
 def make_env(scenario: str = "intersection", *, return_state: bool = False,
@@ -75,15 +112,8 @@ def make_env(scenario: str = "intersection", *, return_state: bool = False,
             )
     import mrenv
 
-    wrapper_cls = _import_wrapper()
     env = mrenv.parallel_env(scenario, **{**config, **FORCED})
-    with warnings.catch_warnings():
-        # TorchRL warns that it is tested against another PettingZoo version
-        warnings.filterwarnings("ignore", message="PettingZoo in TorchRL is tested",
-                                category=UserWarning)
-        return wrapper_cls(env=env, return_state=return_state, use_mask=True,
-                           done_on_any=False, categorical_actions=True, seed=seed,
-                           device=device)
+    return wrap(env, return_state=return_state, device=device, seed=seed)
 
 
 def base_env(env: Any) -> Any:
@@ -94,4 +124,4 @@ def base_env(env: Any) -> Any:
     return mrenv.base_env(env._env)
 
 
-__all__ = ["FORCED", "GROUP", "base_env", "make_env"]
+__all__ = ["FORCED", "GROUP", "base_env", "make_env", "wrap"]
