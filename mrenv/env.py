@@ -281,6 +281,10 @@ class MultiRobotEnv(ParallelEnv):
         self._holonomic_kernel = self.compiled and bool(self.dynamics.holonomic.all())
         self._no_dd = (np.zeros((cfg.substeps, 0, 2)), np.zeros((cfg.substeps, 0)))
         self._all_idx = list(range(self.n))
+        self._no_reached = np.zeros(self.n, dtype=np.int64)
+        self._no_goal = np.zeros(self.n, dtype=bool)
+        self._no_reached.flags.writeable = False  # shared by every step: read only
+        self._no_goal.flags.writeable = False
         self._peer_shape = np.zeros((self.n, self.layout.slices["peers"].stop
                                      - self.layout.slices["peers"].start))
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -427,6 +431,7 @@ class MultiRobotEnv(ParallelEnv):
         self.scan_time = -math.inf
         self.last_actions = np.zeros((n, 2))
         self._target = self.tasks.target()  # current waypoints, until one is reached
+        self._running = self.active & ~self.tasks.done  # active and unfinished
         self._waypoint_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._state: np.ndarray | None = None  # the world's state after the last step
         self._scene: tuple | None = None  # see scene_primitives
@@ -463,7 +468,8 @@ class MultiRobotEnv(ParallelEnv):
                 else:
                     out = np.zeros((self.n, 2))
                     out[idx] = stacked
-                return np.clip(out, -1.0, 1.0)
+                # np.clip's values from two ufuncs (finite input), at half its overhead
+                return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
         out = np.zeros((self.n, 2))
         for agent, act in actions.items():  # slow path: find and name the bad entry
             i = self.agent_index.get(agent)
@@ -493,7 +499,8 @@ class MultiRobotEnv(ParallelEnv):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
         acts = self._check_actions(actions)
-        stepping = np.flatnonzero(self.active)
+        stepping = self._all_idx if len(self.agents) == self.n else \
+            np.flatnonzero(self.active).tolist()
         self._simulate(acts)
         contacts = self._contacts()
         progress = self._tasks()
@@ -517,9 +524,9 @@ class MultiRobotEnv(ParallelEnv):
         if state is None:
             state = self.world.read_state()
         if self._holonomic_kernel:
-            accel = self._kernels.holonomic_accel(acts, state[:, 3:5], self.dynamics.max_accel,
-                                                  self.dynamics.max_speed, cfg.dt,
-                                                  np.empty((self.n, 2)))
+            accel = np.empty((self.n, 2))
+            self._kernels.holonomic_accel(acts, state[:, 3:5], self.dynamics.max_accel,
+                                          self.dynamics.max_speed, cfg.dt, accel)
             dd_vel, dd_omega = self._no_dd
         else:
             cmd = self.dynamics.commands(acts)
@@ -561,18 +568,28 @@ class MultiRobotEnv(ParallelEnv):
     def _tasks(self) -> _Progress:
         """Advance every active robot past the waypoints it reached."""
         tasks = self.tasks
-        dist_old = self._distance()
-        if (dist_old <= self._max_tol).any():  # else no waypoint can be reached: skip update
-            reached = tasks.update(self.pos, self.time, self.active, dist_old)
+        if self._kernels is not None:
+            dist_old = np.empty(self.n)
+            near = self._kernels.waypoint_distance(self.pos, self._target, self._max_tol,
+                                                   dist_old)
         else:
-            reached = np.zeros(self.n, dtype=np.int64)
-        self._moved_on = bool(reached.any())
+            dist_old = self._distance()
+            near = bool((dist_old <= self._max_tol).any())
+        self._moved_on = False
+        if near:  # else no waypoint can be reached: nothing to update
+            reached = tasks.update(self.pos, self.time, self.active, dist_old)
+            self._moved_on = bool(reached.any())
+        else:
+            reached = self._no_reached
         if self._moved_on:
             self._target = tasks.target()
             self._waypoint_rows = None
-        done = tasks.index >= tasks.count  # tasks.done
-        reached_goal = done & self.active
-        late = self.active & ~done & (self.time > self._target[:, 2])
+            done = tasks.index >= tasks.count  # tasks.done
+            reached_goal = done & self.active
+            self._running = self.active & ~done
+        else:  # nobody moved on, so nobody finished
+            reached_goal = self._no_goal
+        late = self._running & (self.time > self._target[:, 2])
         return _Progress(dist_old, reached, reached_goal, late)
 
     def _rewards(self, acts: np.ndarray, contacts: _Contacts,
@@ -616,7 +633,7 @@ class MultiRobotEnv(ParallelEnv):
             truncated = np.zeros(self.n, dtype=bool)
         return _Ends(terminated, truncated)
 
-    def _assemble(self, stepping: np.ndarray, terms: dict[str, np.ndarray],
+    def _assemble(self, stepping: list[int], terms: dict[str, np.ndarray],
                   rewards_arr: np.ndarray, ends: _Ends, contacts: _Contacts) -> tuple[
         dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
         dict[str, dict[str, Any]],
@@ -624,8 +641,8 @@ class MultiRobotEnv(ParallelEnv):
         """The per-agent dicts `step` returns, for the robots that stepped."""
         obs = self._observe(stepping)
         agents = self.possible_agents
-        steps = stepping.tolist()
-        names = [agents[i] for i in steps]
+        steps = stepping
+        names = agents if steps is self._all_idx else [agents[i] for i in steps]
         rewards_l = rewards_arr.tolist()
         term_l = ends.terminated.tolist()
         trunc_l = ends.truncated.tolist()
@@ -645,6 +662,7 @@ class MultiRobotEnv(ParallelEnv):
             self.world.remove_robot(int(i))
         self._state = None  # removal parks the bodies: read the state afresh
         self._scene = None  # and the lidar no longer sees them
+        self._running = self.active & ~self.tasks.done
         self.agents = [a for a in self.agents if self.active[self.agent_index[a]]]
 
     # --- sensing and observations -------------------------------------------------------------
@@ -707,7 +725,8 @@ class MultiRobotEnv(ParallelEnv):
         np.subtract(stamp, self.time, out=out[..., 2], where=valid)  # invalid rows stay 0
         return out
 
-    def _observe(self, idx: np.ndarray) -> dict[str, np.ndarray]:
+    def _observe(self, idx: Any) -> dict[str, np.ndarray]:
+        """Observations of the robots `idx` (a list or array of indices), keyed by agent."""
         kern = self._kernels
         n = self.n
         if kern is not None:
@@ -729,7 +748,9 @@ class MultiRobotEnv(ParallelEnv):
                                   active, sending, self._extent, self._is_box, peer_age,
                                   self._obs_low, self._obs_high, o32)
             agents = self.possible_agents
-            return {agents[i]: o32[i] for i in idx.tolist()}
+            if idx is self._all_idx:
+                return dict(zip(agents, o32))
+            return {agents[i]: o32[i] for i in idx}
         lay, sl = self.layout, self.layout.slices
         o = self._obs_template.copy()  # body and limits never change
         o[:, sl["time"]] = self.time
@@ -773,9 +794,10 @@ class MultiRobotEnv(ParallelEnv):
                 infos[a] = info
             return infos
         term_names = list(terms)
+        per_robot = list(zip(*cols))
         return {a: {"time": time, "outcome": outcome[i], "waypoint_index": wp[i],
                     "contacts": {"robot": rc[i], "static": sc[i]},
-                    "reward_terms": dict(zip(term_names, [col[i] for col in cols]))}
+                    "reward_terms": dict(zip(term_names, per_robot[i]))}
                 for a, i in zip(names, steps)}
 
     def _info(self, i: int, terms: dict[str, list[float]] | None, robot_c: int = 0,

@@ -1,9 +1,12 @@
-"""Compiled (numba, `cache=True`) pieces of one env step: ideal-link peer rows, observation rows.
+"""Compiled (numba, `cache=True`) pieces of one env step: observation rows (with the ideal
+link's peer rows), reward terms, holonomic accelerations, waypoint distances.
 
 Each kernel repeats the arithmetic of the numpy code it replaces operation for operation (IEEE
 operations and libm's `hypot` round the same in both), so observations stay bit-identical
-(tests/mrenv/test_recorded_episodes.py). Imported lazily by `mrenv.sensors` and `mrenv.env`:
-`import numba` alone costs a few tenths of a second.
+(tests/mrenv/test_recorded_episodes.py). Kernels write into an `out` argument and return
+nothing (or a flag): boxing a returned array costs every call an unpickle of its type.
+Imported lazily by `mrenv.sensors` and `mrenv.env`: `import numba` alone costs a few tenths of
+a second.
 """
 
 from __future__ import annotations
@@ -127,7 +130,6 @@ def observation_rows(template, time, pos, vel, acc, cos_h, sin_h, omega, waypoin
             if v > hi:
                 v = hi
             out[i, c] = np.float32(v)
-    return out
 
 
 @numba.njit(**_JIT)
@@ -152,7 +154,6 @@ def reward_table(prev_dist, dist, reached, reached_goal, contacts, late, actions
         total = total + weights[2] * t2
         total = total + weights[3] * t3
         out[5, i] = total + weights[4] * t4
-    return out
 
 
 @numba.njit(**_JIT)
@@ -176,4 +177,16 @@ def holonomic_accel(actions, vel, max_accel, max_speed, dt, out):  # pragma: no 
             ay = (vy * f - vel[i, 1]) / dt
         out[i, 0] = ax
         out[i, 1] = ay
-    return out
+
+
+@numba.njit(**_JIT)
+def waypoint_distance(pos, target, max_tol, dist):  # pragma: no cover - compiled
+    """dist[i] = |pos[i] - target[i, :2]| (as `TaskTracker.distance`: hypot of the per-axis
+    differences); returns whether any robot is within `max_tol` of its waypoint."""
+    near = False
+    for i in range(pos.shape[0]):
+        d = math.hypot(pos[i, 0] - target[i, 0], pos[i, 1] - target[i, 1])
+        dist[i] = d
+        if d <= max_tol:
+            near = True
+    return near

@@ -96,7 +96,7 @@ def _kernel(origins, dirs, world, self_id, max_range, segments, seg_off, seg_own
         if inside:
             for k in range(r):
                 out[m, k] = 0.0
-    return out
+    # returns nothing: boxing a returned array costs each call an unpickle of its type
 
 
 def _f64(a: Any, ndim: int) -> np.ndarray:
@@ -152,9 +152,10 @@ def cast_rays_batch(
         raise ValueError(f"out must be a C-contiguous float64 array of shape {(m, r)}")
     segments = _f64(segments, 2).reshape(-1, 4)
     circles = _f64(circles, 2).reshape(-1, 3)
-    return _kernel(origins, dirs, _i64(world), _i64(self_id), float(max_range), segments,
-                      _i64(segment_offsets), _i64(segment_owner), circles, _i64(circle_offsets),
-                      _i64(circle_owner), out)
+    _kernel(origins, dirs, _i64(world), _i64(self_id), float(max_range), segments,
+            _i64(segment_offsets), _i64(segment_owner), circles, _i64(circle_offsets),
+            _i64(circle_owner), out)
+    return out
 
 
 def cast_rays_world(
@@ -200,9 +201,10 @@ def scan_one_world(origins: np.ndarray, dirs: np.ndarray, self_id: np.ndarray | 
         fixed = _ONE_WORLD[(m, s, c)] = (np.zeros(m, dtype=np.int64), np.arange(m),
                                           np.array([0, s]), np.array([0, c]))
     world, ids, seg_off, circ_off = fixed
-    return _kernel(origins, dirs, world, ids if self_id is None else self_id, max_range,
-                   segments, seg_off, segment_owner, circles, circ_off, circle_owner,
-                   np.empty((m, dirs.shape[2])))
+    out = np.empty((m, dirs.shape[2]))
+    _kernel(origins, dirs, world, ids if self_id is None else self_id, max_range, segments,
+            seg_off, segment_owner, circles, circ_off, circle_owner, out)
+    return out
 
 
 def ray_dirs(angles: np.ndarray) -> np.ndarray:
