@@ -274,6 +274,14 @@ class MultiRobotVectorEnv(VectorEnv):
         self._tasks = TaskTracker([np.zeros((1, 3))] * (k * n), cfg.waypoint_tolerance,
                                   cfg.goal_tolerance)
         self._task_w = np.full(k, -1, dtype=np.int64)  # route length of each adopted world
+        self._target = np.zeros((k * n, 3))  # tasks.target(), refreshed when a robot moves on
+        self._no_reached = np.zeros(k * n, dtype=np.int64)
+        self._max_tol = max(cfg.waypoint_tolerance, cfg.goal_tolerance)
+        # the env's compiled elementwise kernels (mrenv.kernels), None with MRENV_COMPILED=0
+        self._kernels = getattr(e0, "_kernels", None)
+        self._holonomic_kernel = self._kernels is not None and bool(e0.dynamics.holonomic.all())
+        self._reward_weights = np.array([getattr(cfg.reward, t) for t in TERMS])
+        self._no_dd = (np.zeros((self._substeps, 0, 2)), np.zeros((self._substeps, 0)))
         self._ready = False
         # lidar scene: static primitives padded with NaN rows (never hit), then the robots'
         self._lidar_range = float(cfg.lidar.range)
@@ -311,6 +319,10 @@ class MultiRobotVectorEnv(VectorEnv):
         self._all_robots = np.arange(k * n)
         self._dirs = np.zeros((k * n, 2, r))  # ray directions of every robot, by heading
         self._dirs_heading = np.full(k * n, np.nan)
+        self._cos_h = np.zeros(k * n)
+        self._sin_h = np.zeros(k * n)
+        self._all_circles = bool(self._circle_robot.all())
+        self._circles_active: np.ndarray | None = None  # the mask the robot radii were set for
 
     # --- state of the worlds ------------------------------------------------------------------
     @property
@@ -362,6 +374,7 @@ class MultiRobotVectorEnv(VectorEnv):
         circ_owner = np.full(c + nc, -1, dtype=np.int64)
         circ_owner[c:] = np.flatnonzero(self._circle_robot)
         self._segs, self._circ = segs, circ
+        self._circles_active = None  # robot radii to be written again
         self._seg_owner = np.tile(seg_owner, k)
         self._circ_owner = np.tile(circ_owner, k)
         self._seg_off = np.arange(k + 1, dtype=np.int64) * (s + nb)
@@ -398,6 +411,8 @@ class MultiRobotVectorEnv(VectorEnv):
         tk.arrival[rows, :w] = t.arrival
         self._task_w[k] = w
         self._point_tasks(k)
+        self._target[rows] = tk.points[np.arange(rows.start, rows.stop),
+                                       np.minimum(tk.index[rows], tk.count[rows] - 1)]
         # the lidar's static scene of this episode
         segs, circles = env._static_segments, env._static_circles
         self._grow_scene(len(segs), len(circles))
@@ -449,6 +464,8 @@ class MultiRobotVectorEnv(VectorEnv):
             raise ActionError(f"actions have shape {a.shape}; expected (num_envs, num_robots, 2)"
                               f" = {shape}")
         act = self._active
+        if act.all() and np.isfinite(a).all():  # the common case: four numpy calls
+            return np.clip(a, -1.0, 1.0)
         ok = np.isfinite(a).all(axis=2)
         if not ok[act].all():
             k, i = (int(x[0]) for x in np.nonzero(act & ~ok))
@@ -472,41 +489,78 @@ class MultiRobotVectorEnv(VectorEnv):
         tk = self._tasks
         pos = self._pos.reshape(k * n, 2)
         act = stepping.reshape(-1)
+        everyone = act.all()
         time_r = np.repeat(self._time, n)
-        # tasks: MultiRobotEnv._tasks over all worlds
-        dist_old = tk.distance(pos)
-        reached = tk.update(pos, time_r, act, dist_old)
-        reached_goal = tk.done & act
-        late = act & ~tk.done & (time_r > tk.target()[:, 2])
+        # tasks: MultiRobotEnv._tasks over all worlds (TaskTracker.distance, with the target
+        # kept: unless a waypoint is reached it is also the target after the update)
+        tgt = self._target  # every robot's current waypoint, kept until it moves on
+        kern = self._kernels
+        if kern is not None:
+            dist_old = np.empty(k * n)
+            near = kern.waypoint_distance(pos, tgt, self._max_tol, dist_old)
+        else:
+            dist_old = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
+            near = bool((dist_old <= self._max_tol).any())
+        moved_on = False
+        if near:  # else no waypoint can be reached: nothing to update
+            reached = tk.update(pos, time_r, act, dist_old)
+            moved_on = bool(reached.any())
+        else:
+            reached = self._no_reached
+        if moved_on:
+            tgt = self._target = tk.target()
+        done = tk.index >= tk.count  # tk.done
+        reached_goal = done & act
+        late = act & ~done & (time_r > tgt[:, 2])
         # rewards: MultiRobotEnv._rewards
         contacts = (new_robot + new_static).reshape(-1)
-        terms = reward_terms(self._prev_dist.reshape(-1), dist_old, reached, reached_goal,
-                             contacts, late, acts.reshape(-1, 2), self._dt)
-        rewards = total_reward(terms, self.config.reward)
-        self._prev_dist.reshape(-1)[:] = tk.distance(pos)
+        prev = self._prev_dist.reshape(-1)
+        flat_acts = acts.reshape(-1, 2)
+        if kern is not None:
+            table = np.empty((len(TERMS) + 1, k * n))
+            kern.reward_table(prev, dist_old, reached, reached_goal, contacts, late, flat_acts,
+                              self._dt, self._reward_weights, table)
+            terms = dict(zip(TERMS, table))
+            rewards = table[len(TERMS)]
+        else:
+            terms = reward_terms(prev, dist_old, reached, reached_goal, contacts, late,
+                                 flat_acts, self._dt)
+            rewards = total_reward(terms, self.config.reward)
+        prev[:] = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1]) if moved_on else dist_old
         # terminations: MultiRobotEnv._terminations
         terminated = reached_goal.copy()
         if self._collision_terminates:
             terminated |= act & ~reached_goal & (contacts > 0)
-        out_of_time = np.repeat(self._cycle >= self._max_cycles, n)
-        truncated = act & ~terminated & out_of_time
+        if (self._cycle >= self._max_cycles).any():
+            truncated = act & ~terminated & np.repeat(self._cycle >= self._max_cycles, n)
+        else:
+            truncated = np.zeros(k * n, dtype=bool)
         self._sense()
         obs = self._observe(stepping)
-        rewards = np.where(act, rewards, 0.0).reshape(k, n)
         terminated = terminated.reshape(k, n)
         truncated = truncated.reshape(k, n)
         ended = terminated | truncated
-        if ended.any():
+        any_ended = bool(ended.any())
+        if any_ended:
             self._retire(terminated, truncated, collided=~reached_goal.reshape(k, n))
         infos: dict[str, np.ndarray] = {
             "time": self._time.copy(), "cycle": self._cycle.copy(),
             "outcome": self._outcome.copy(),
             "waypoint_index": tk.index.reshape(k, n).copy(),
-            "contacts_robot": np.where(stepping, new_robot, 0),
-            "contacts_static": np.where(stepping, new_static, 0),
         }
-        for term in TERMS:
-            infos[f"reward_{term}"] = np.where(act, terms[term], 0.0).reshape(k, n)
+        if everyone:  # rows of robots that did not step are zeros
+            rewards = rewards.reshape(k, n)
+            infos["contacts_robot"], infos["contacts_static"] = new_robot, new_static
+            for term in TERMS:
+                infos[f"reward_{term}"] = terms[term].reshape(k, n)
+        else:
+            rewards = np.where(act, rewards, 0.0).reshape(k, n)
+            infos["contacts_robot"] = np.where(stepping, new_robot, 0)
+            infos["contacts_static"] = np.where(stepping, new_static, 0)
+            for term in TERMS:
+                infos[f"reward_{term}"] = np.where(act, terms[term], 0.0).reshape(k, n)
+        if not any_ended:
+            return obs, rewards, terminated, truncated, infos
         done_worlds = ended.any(axis=1) & ~self._active.any(axis=1)
         if done_worlds.any():
             final = np.zeros_like(obs)
@@ -523,9 +577,17 @@ class MultiRobotVectorEnv(VectorEnv):
     def _simulate(self, acts: np.ndarray) -> None:
         """`MultiRobotEnv._simulate` of every world: one dynamics call for all, then pymunk."""
         k, n, nd = self.num_envs, self.num_robots, self._nd
-        cmd = self._dyn.commands(acts.reshape(k * n, 2))
-        accel, dd_vel, dd_omega = self._dyn.plan_step(self._state.reshape(k * n, 6), cmd,
-                                                      self._dt, self._substeps)
+        if self._holonomic_kernel:  # mrenv.kernels.holonomic_accel: commands + plan_step
+            accel = np.empty((k * n, 2))
+            self._kernels.holonomic_accel(acts.reshape(k * n, 2),
+                                          self._state.reshape(k * n, 6)[:, 3:5],
+                                          self._dyn.max_accel, self._dyn.max_speed, self._dt,
+                                          accel)
+            dd_vel, dd_omega = self._no_dd
+        else:
+            cmd = self._dyn.commands(acts.reshape(k * n, 2))
+            accel, dd_vel, dd_omega = self._dyn.plan_step(self._state.reshape(k * n, 6), cmd,
+                                                          self._dt, self._substeps)
         accel = accel.reshape(k, n, 2)
         v_start = self._vel.copy()
         dt = self._dt
@@ -613,11 +675,18 @@ class MultiRobotVectorEnv(VectorEnv):
         if not scan_mask.any():
             return
         pos, heading, act = self._pos, self._heading, self._active
-        nc = self._n_circ_robots
-        if nc:
+        if self._n_circ_robots:
             rc = self._circ[:, self._static_c:]
-            rc[..., 0:2] = pos[:, self._circle_robot]
-            rc[..., 2] = np.where(act[:, self._circle_robot], self._robot_radius, np.nan)
+            if self._all_circles:
+                rc[..., 0:2] = pos
+            else:
+                rc[..., 0:2] = pos[:, self._circle_robot]
+            if self._circles_active is not None and not np.array_equal(
+                    self._circles_active, act):
+                self._circles_active = None
+            if self._circles_active is None:  # radius, NaN for robots that left (never hit)
+                rc[..., 2] = np.where(act[:, self._circle_robot], self._robot_radius, np.nan)
+                self._circles_active = act.copy()
         if self._n_box_robots:
             bi = self._box_robot
             half_l, half_w = self._half_l, self._half_w
@@ -631,23 +700,21 @@ class MultiRobotVectorEnv(VectorEnv):
             box = np.concatenate((corners, np.roll(corners, -1, axis=2)), axis=3)
             box[~act[:, bi]] = np.nan
             self._segs[:, self._static_s:] = box.reshape(k, -1, 4)
-        h = heading.reshape(-1)
-        turned = np.flatnonzero(h != self._dirs_heading)  # holonomic robots never turn
-        if len(turned):
-            theta = h[turned, None] + self._angles[None, :]
-            self._dirs[turned, 0] = np.cos(theta)
-            self._dirs[turned, 1] = np.sin(theta)
-            self._dirs_heading[turned] = h[turned]
-        if scan_mask.all():
+        self._update_trig()
+        scan = self._scan.reshape(-1, self._scan.shape[2])
+        if scan_mask.all():  # written in place
             flat = self._all_robots
-            origins, dirs = pos.reshape(-1, 2), self._dirs
+            ranges = cast_rays_batch(pos.reshape(-1, 2), self._dirs, self._world_of,
+                                     self._robot_of, self._lidar_range, self._segs.reshape(-1, 4),
+                                     self._seg_off, self._seg_owner, self._circ.reshape(-1, 3),
+                                     self._circ_off, self._circ_owner, out=scan)
         else:
             flat = np.flatnonzero(scan_mask.reshape(-1))
-            origins, dirs = pos.reshape(-1, 2)[flat], self._dirs[flat]
-        ranges = cast_rays_batch(origins, dirs, self._world_of[flat], self._robot_of[flat],
-                                 self._lidar_range, self._segs.reshape(-1, 4), self._seg_off,
-                                 self._seg_owner, self._circ.reshape(-1, 3), self._circ_off,
-                                 self._circ_owner)
+            ranges = cast_rays_batch(pos.reshape(-1, 2)[flat], self._dirs[flat],
+                                     self._world_of[flat], self._robot_of[flat],
+                                     self._lidar_range, self._segs.reshape(-1, 4), self._seg_off,
+                                     self._seg_owner, self._circ.reshape(-1, 3), self._circ_off,
+                                     self._circ_owner)
         if self._noise > 0.0 or self._dropout > 0.0:  # each world's draws, from its generator
             lo = 0
             world_of = self._world_of[flat]
@@ -657,7 +724,21 @@ class MultiRobotVectorEnv(VectorEnv):
                     continue
                 ranges[lo:lo + m] = self._noisy(ranges[lo:lo + m], self.envs[w].np_random)
                 lo += m
-        self._scan.reshape(-1, self._scan.shape[2])[flat] = ranges
+        if ranges is not scan:
+            scan[flat] = ranges
+
+    def _update_trig(self) -> None:
+        """Ray directions and cos / sin of every robot's heading, recomputed for the robots whose
+        heading changed (holonomic robots never turn)."""
+        h = self._heading.reshape(-1)
+        turned = np.flatnonzero(h != self._dirs_heading)
+        if len(turned):
+            theta = h[turned, None] + self._angles[None, :]
+            self._dirs[turned, 0] = np.cos(theta)
+            self._dirs[turned, 1] = np.sin(theta)
+            self._cos_h[turned] = np.cos(h[turned])
+            self._sin_h[turned] = np.sin(h[turned])
+            self._dirs_heading[turned] = h[turned]
 
     def _noisy(self, ranges: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """Range noise and ray dropout as `mrenv.sensors.Lidar.scan` draws them."""
@@ -677,6 +758,7 @@ class MultiRobotVectorEnv(VectorEnv):
         from mrenv._vector_kernels import observe
 
         k, n = self.num_envs, self.num_robots
+        self._update_trig()
         act = self._active
         sending = act
         cfg = self._link_cfg
@@ -694,8 +776,9 @@ class MultiRobotVectorEnv(VectorEnv):
                                 ).reshape(k, n, -1)
         tk = self._tasks
         return observe(self._obs_template, self._obs_low, self._obs_high, self._offs,
-                       self._time, self._pos, self._vel, self._acc, np.cos(self._heading),
-                       np.sin(self._heading), self._omega, tk.points, tk.count, tk.index,
+                       self._time, self._pos, self._vel, self._acc,
+                       self._cos_h.reshape(k, n), self._sin_h.reshape(k, n), self._omega,
+                       tk.points, tk.count, tk.index,
                        self._num_wp, self._scan, self._time - self._scan_time, act, sending,
                        feats, self._link_cfg.max_peers, emit, peers_in,
                        np.empty((k, n, self._obs_template.shape[1]), dtype=np.float32))
