@@ -1,4 +1,5 @@
-"""The batched numpy lidar against pymunk's own ray queries and against closed-form answers."""
+"""The lidar (compiled kernel and numpy reference) against pymunk's own ray queries, against
+each other, across batches of worlds and against closed-form answers."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import pytest
 
 import mrenv
+from mrenv.raycast import cast_rays_batch, cast_rays_world, ray_dirs
 from mrenv.scenarios.base import box_walls
 from mrenv.sensors import cast_rays, ray_angles
 
@@ -29,9 +31,20 @@ def pymunk_scan(env) -> np.ndarray:
 
 
 def assert_matches_pymunk(env) -> int:
+    """The env's scan (the compiled kernel) within 1e-9 m of pymunk's, and bit for bit the
+    numpy reference's; returns the number of hits."""
     ref = pymunk_scan(env)
     act = env.active
-    assert np.abs(env.scan[act] - ref[act]).max() < 1e-6
+    assert np.abs(env.scan[act] - ref[act]).max() < 1e-9
+    if env.config.lidar.noise_std == 0.0 and env.config.lidar.dropout == 0.0 and act.any():
+        segs, so, circles, co = env.scene_primitives()
+        idx = np.flatnonzero(act)
+        theta = env.heading[idx, None] + env.lidar.angles[None, :]
+        remap = np.full(env.n + 1, -1)
+        remap[idx] = np.arange(len(idx))
+        numpy_scan = cast_rays(env.pos[idx], theta, env.config.lidar.range, segs, circles,
+                               np.where(so >= 0, remap[so], -1), np.where(co >= 0, remap[co], -1))
+        assert env.scan[idx].tobytes() == numpy_scan.tobytes()
     return int((ref[act] < env.config.lidar.range).sum())
 
 
@@ -45,7 +58,7 @@ TEAMS = {
 
 @pytest.mark.parametrize("team", sorted(TEAMS))
 @pytest.mark.parametrize("scenario", SCENARIOS)
-def test_numpy_lidar_matches_pymunk(scenario, team):
+def test_lidar_matches_pymunk(scenario, team):
     options = {"num_obstacles": 10} if scenario == "obstacle_field" else {}
     env = mrenv.parallel_env(scenario, num_robots=4, max_cycles=40,
                              lidar={"num_rays": 48, "range": 8.0}, **TEAMS[team], **options)
@@ -69,7 +82,8 @@ def test_rays_hit_other_robots_boxes_and_skip_their_own():
                              lidar={"num_rays": 90})
     env.reset(seed=0)
     ref = pymunk_scan(env)
-    np.testing.assert_allclose(env.scan, ref, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(env.scan, ref, rtol=0, atol=1e-9)
+    assert_matches_pymunk(env)
     # every robot sees a peer closer than the arena wall in some direction
     h = 1.0 + env.specs[0].bounding_radius + 1.0
     assert (env.scan.min(axis=1) < h - 1.0 - 0.05).all()
@@ -202,3 +216,61 @@ def test_noise_moves_hits_but_never_no_return_rays():
     assert np.abs(diff).max() < 6 * 0.05
     assert 0.02 < diff.std() < 0.08
     assert n.min() >= 0.0 and n.max() <= 2.0
+
+
+def _random_world(rng: np.random.Generator, n_seg: int, n_circ: int, n_robots: int):
+    segs = rng.uniform(-4, 4, (n_seg, 4))
+    circles = np.column_stack((rng.uniform(-4, 4, (n_circ, 2)), rng.uniform(0.1, 0.6, n_circ)))
+    # the robots' own circles sit at their origins; the rest are static
+    origins = circles[:n_robots, :2] if n_circ >= n_robots else rng.uniform(-3, 3, (n_robots, 2))
+    circ_owner = np.full(n_circ, -1)
+    circ_owner[: min(n_circ, n_robots)] = np.arange(min(n_circ, n_robots))
+    seg_owner = np.full(n_seg, -1)
+    angles = rng.uniform(-math.pi, math.pi, (n_robots, 1)) + np.linspace(0, 2 * math.pi, 17)[None]
+    return origins, angles, segs, seg_owner, circles, circ_owner
+
+
+def test_compiled_and_numpy_casts_agree_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for n_seg, n_circ, n_robots in ((12, 8, 8), (1, 1, 1), (0, 5, 3), (7, 0, 2), (30, 40, 16)):
+        origins, angles, segs, so, circles, co = _random_world(rng, n_seg, n_circ, n_robots)
+        ref = cast_rays(origins, angles, 5.0, segs, circles, so, co)
+        got = cast_rays_world(origins, ray_dirs(angles), 5.0, segs, circles, so, co)
+        assert np.abs(got - ref).max() < 1e-12
+        if n_seg > 1 and n_circ > 1:  # numpy's `@` runs on a BLAS kernel: the same fused sums
+            assert got.tobytes() == ref.tobytes()
+
+
+def test_a_batch_of_worlds_equals_each_world_alone():
+    """One call over worlds of different sizes (one without circles, one without segments)."""
+    rng = np.random.default_rng(1)
+    worlds = [_random_world(rng, s, c, m) for s, c, m in ((12, 8, 8), (5, 0, 3), (0, 6, 4),
+                                                         (20, 12, 1))]
+    alone = [cast_rays_world(o, ray_dirs(a), 6.0, s, c, so, co)
+             for o, a, s, so, c, co in worlds]
+    seg_off = np.cumsum([0] + [len(w[2]) for w in worlds])
+    circ_off = np.cumsum([0] + [len(w[4]) for w in worlds])
+    out = np.full((sum(len(w[0]) for w in worlds), 17), np.nan)
+    got = cast_rays_batch(
+        np.vstack([w[0] for w in worlds]), ray_dirs(np.vstack([w[1] for w in worlds])),
+        np.concatenate([np.full(len(w[0]), k) for k, w in enumerate(worlds)]),
+        np.concatenate([np.arange(len(w[0])) for w in worlds]), 6.0,
+        np.vstack([w[2].reshape(-1, 4) for w in worlds]), seg_off,
+        np.concatenate([w[3] for w in worlds]),
+        np.vstack([w[4].reshape(-1, 3) for w in worlds]), circ_off,
+        np.concatenate([w[5] for w in worlds]), out=out)
+    assert got is out
+    assert got.tobytes() == np.vstack(alone).tobytes()
+    # self_id -1: a robot that owns nothing sees its own circle too (it starts inside it: 0)
+    o, a, s, so, c, co = worlds[0]
+    blind = cast_rays_world(o, ray_dirs(a), 6.0, s, c, so, co, self_id=np.full(len(o), -1))
+    assert (blind == 0.0).all()
+
+
+def test_compiled_cast_checks_its_shapes():
+    with pytest.raises(ValueError, match="dirs"):
+        cast_rays_batch(np.zeros((2, 2)), np.zeros((3, 2, 4)), np.zeros(2), np.arange(2), 1.0,
+                        np.zeros((0, 4)), [0, 0], [], np.zeros((0, 3)), [0, 0], [])
+    with pytest.raises(ValueError, match="out"):
+        cast_rays_world(np.zeros((1, 2)), np.zeros((1, 2, 4)), 1.0, np.zeros((0, 4)),
+                        np.zeros((0, 3)), out=np.zeros((1, 4), dtype=np.float32))

@@ -7,6 +7,7 @@ must leave all of them unchanged. Re-record (run that script) only for an intend
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 from pathlib import Path
 
@@ -41,3 +42,12 @@ def test_episode_replays_bit_identically(name, recorded):
         which = [o for o, g, w in zip(rec.OUTPUTS, got[k], want[k]) if g != w]
         pytest.fail(f"{name}: step {k} differs first, in {which}")
     assert len(got) == len(want), f"{name}: {len(got)} steps, recorded {len(want)}"
+
+
+@pytest.mark.parametrize("name", ["intersection_8", "circle_swap_mixed", "link_faults",
+                                  "flat_collide"])
+def test_numpy_code_replays_the_same(name, recorded, monkeypatch):
+    """`MRENV_COMPILED=0` (no numba kernels) gives the same episodes."""
+    monkeypatch.setattr(importlib.import_module("mrenv.env"), "COMPILED", False)
+    got = rec.run(name)
+    assert got.tobytes() == recorded[name].tobytes()
