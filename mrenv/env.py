@@ -281,10 +281,9 @@ class MultiRobotEnv(ParallelEnv):
         self._holonomic_kernel = self.compiled and bool(self.dynamics.holonomic.all())
         self._no_dd = (np.zeros((cfg.substeps, 0, 2)), np.zeros((cfg.substeps, 0)))
         self._all_idx = list(range(self.n))
-        self._no_reached = np.zeros(self.n, dtype=np.int64)
-        self._no_goal = np.zeros(self.n, dtype=bool)
-        self._no_reached.flags.writeable = False  # shared by every step: read only
-        self._no_goal.flags.writeable = False
+        self._no_reached = np.zeros(self.n, dtype=np.int64)  # shared by every step: never
+        self._no_goal = np.zeros(self.n, dtype=bool)  # written to (read-only arrays would
+        # make the kernels compile a second time, for read-only types)
         self._peer_shape = np.zeros((self.n, self.layout.slices["peers"].stop
                                      - self.layout.slices["peers"].start))
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -415,11 +414,16 @@ class MultiRobotEnv(ParallelEnv):
         n = self.n
         self.time = 0.0
         self.cycle = 0
-        self.pos = spec.starts.astype(np.float64).copy()
-        self.vel = np.zeros((n, 2))
+        # views of one (N, 6) array laid out as `World.read_state`'s, as after every step
+        # (the compiled kernels then see one array layout, and compile once)
+        state0 = np.zeros((n, 6))
+        state0[:, 0] = spec.headings
+        state0[:, 1:3] = spec.starts
+        self.heading = state0[:, 0]
+        self.pos = state0[:, 1:3]
+        self.vel = state0[:, 3:5]
+        self.omega = state0[:, 5]
         self.acc = np.zeros((n, 2))
-        self.heading = spec.headings.astype(np.float64).copy()
-        self.omega = np.zeros(n)
         self.active = np.ones(n, dtype=bool)
         self.outcome = ["running"] * n
         self.robot_contacts = np.zeros(n, dtype=np.int64)
