@@ -241,19 +241,19 @@ def measure_ppo(vec_env_cls: type | None = None, robots: int = 8, timesteps: int
     venv = cls(make, copies=int(hp.get("copies", 1)), features=feats)
     model = PPO("MlpPolicy", venv, seed=seed, device="cpu", verbose=0,
                 **train_mod.algo_kwargs(hp.get("ppo", {})))
-    clock = {"env": 0.0, "train": 0.0}
+    spent = {"env": 0.0, "train": 0.0}
     step_wait, train = venv.step_wait, model.train
 
     def timed_step_wait() -> Any:
         t0 = clock()
         out = step_wait()
-        clock["env"] += clock() - t0
+        spent["env"] += clock() - t0
         return out
 
     def timed_train() -> None:
         t0 = clock()
         train()
-        clock["train"] += clock() - t0
+        spent["train"] += clock() - t0
 
     venv.step_wait = timed_step_wait  # type: ignore[method-assign]
     model.train = timed_train  # type: ignore[method-assign]
@@ -263,9 +263,9 @@ def measure_ppo(vec_env_cls: type | None = None, robots: int = 8, timesteps: int
     venv.close()
     n = int(model.num_timesteps)
     return {"num_envs": venv.num_envs, "timesteps": n, "wall_s": wall, "steps_per_s": n / wall,
-            "env_s": clock["env"], "train_s": clock["train"],
-            "policy_s": wall - clock["env"] - clock["train"],
-            "env_steps_per_s": n / clock["env"]}
+            "env_s": spent["env"], "train_s": spent["train"],
+            "policy_s": wall - spent["env"] - spent["train"],
+            "env_steps_per_s": n / spent["env"]}
 
 
 def _fmt(x: float) -> str:

@@ -93,12 +93,15 @@ class VectorConfig:
 
     `num_envs` K >= 1 worlds; `workers` W processes (1: all in this process, the default;
     2 <= W <= K: contiguous blocks of worlds in W subprocesses); `start_method` of those
-    processes (None: the platform's default; one of `START_METHODS`).
+    processes (None: the platform's default; one of `START_METHODS`); `autoreset` (default
+    True) resets a world within the step on which its last robot ends, else the world stays
+    finished (its rows zeros) until `reset(mask=...)` resets it.
     """
 
     num_envs: int
     workers: int = 1
     start_method: str | None = None
+    autoreset: bool = True
 
     def __post_init__(self) -> None:
         k = self.num_envs
@@ -111,20 +114,25 @@ class VectorConfig:
         if self.start_method is not None and self.start_method not in START_METHODS:
             raise ConfigError(f"start_method = {self.start_method!r} is invalid; allowed: None "
                               f"or one of {list(START_METHODS)}")
+        if not isinstance(self.autoreset, (bool, np.bool_)):
+            raise ConfigError(f"autoreset = {self.autoreset!r} is invalid; allowed: True or False")
         object.__setattr__(self, "num_envs", int(k))
         object.__setattr__(self, "workers", int(w))
+        object.__setattr__(self, "autoreset", bool(self.autoreset))
 
 
 def vector_env(scenario: str = "intersection", num_envs: int = 1, *, workers: int = 1,
-               start_method: str | None = None, **config: Any) -> VectorEnv:
+               start_method: str | None = None, autoreset: bool = True,
+               **config: Any) -> VectorEnv:
     """K = `num_envs` worlds of `scenario` stepped together (see the module docstring).
 
     `config` holds `EnvConfig` fields and scenario options, as for `mrenv.parallel_env`;
-    `workers` > 1 spreads the worlds over that many processes (`ProcessVectorEnv`).
+    `workers` > 1 spreads the worlds over that many processes (`ProcessVectorEnv`);
+    `autoreset=False` leaves finished worlds to `reset(mask=...)` (`VectorConfig`).
     """
-    cfg = VectorConfig(num_envs, workers, start_method)
+    cfg = VectorConfig(num_envs, workers, start_method, autoreset)
     if cfg.workers == 1:
-        return MultiRobotVectorEnv(scenario, cfg.num_envs, **config)
+        return MultiRobotVectorEnv(scenario, cfg.num_envs, autoreset=cfg.autoreset, **config)
     return ProcessVectorEnv(scenario, cfg, **config)
 
 
@@ -215,21 +223,24 @@ class MultiRobotVectorEnv(VectorEnv):
     """
 
     def __init__(self, scenario: str = "intersection", num_envs: int = 1,
-                 envs: Sequence[MultiRobotEnv] | None = None, **config: Any) -> None:
+                 envs: Sequence[MultiRobotEnv] | None = None, *, autoreset: bool = True,
+                 **config: Any) -> None:
+        vcfg = VectorConfig(num_envs if envs is None else max(1, len(envs)),
+                            autoreset=autoreset)
         if envs is None:
-            vcfg = VectorConfig(num_envs)
             envs = [MultiRobotEnv(scenario=scenario, **config) for _ in range(vcfg.num_envs)]
-        self._setup(list(envs))
+        self._setup(list(envs), vcfg.autoreset)
 
     @classmethod
-    def from_envs(cls, envs: Sequence[MultiRobotEnv]) -> MultiRobotVectorEnv:
+    def from_envs(cls, envs: Sequence[MultiRobotEnv],
+                  autoreset: bool = True) -> MultiRobotVectorEnv:
         """A vector env over `envs` (distinct `MultiRobotEnv`s of one scenario and config, not
         wrapped); they are reset by `reset` and then owned by the vector env."""
         self = cls.__new__(cls)
-        self._setup(list(envs))
+        self._setup(list(envs), VectorConfig(max(1, len(envs)), autoreset=autoreset).autoreset)
         return self
 
-    def _setup(self, envs: list[MultiRobotEnv]) -> None:
+    def _setup(self, envs: list[MultiRobotEnv], autoreset: bool) -> None:
         if not envs:
             raise ConfigError("num_envs = 0 is invalid; allowed: an int >= 1")
         for e in envs:
@@ -245,6 +256,7 @@ class MultiRobotVectorEnv(VectorEnv):
                 raise ConfigError("every world of a vector env needs the same scenario, scenario "
                                   "options and config")
         self.envs = envs
+        self.autoreset = autoreset
         k, n = len(envs), e0.n
         self._init_spaces(e0, k)
         cfg = e0.config
@@ -423,26 +435,55 @@ class MultiRobotVectorEnv(VectorEnv):
 
     # --- reset ----------------------------------------------------------------------------------
     def reset(self, seed: int | Sequence[int | None] | None = None,
-              options: dict | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Reset every world (world k with `seed + k`, see the module docstring); returns obs
-        (K, N, D) float32 and the infos arrays."""
-        seeds = _world_seeds(seed, self.num_envs)
-        obs = np.zeros(self.observation_space.shape, dtype=np.float32)
-        for k in range(self.num_envs):
-            obs[k] = self._reset_world(k, seeds[k], options)
-        self._ready = True
+              options: dict | None = None,
+              mask: Sequence[bool] | np.ndarray | None = None,
+              ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reset every world (world k with `seed + k`, see the module docstring), or with
+        `mask` (K,) bool only the worlds where it is True (seeds as before, for those worlds);
+        returns obs (K, N, D) float32 and the infos arrays (`reset_infos`). With a mask, the
+        other worlds' rows are their last observations and the infos of their last reset."""
+        k_all = self.num_envs
+        seeds = _world_seeds(seed, k_all)
+        if mask is None:
+            which = np.ones(k_all, dtype=bool)
+        else:
+            which = np.asarray(mask, dtype=bool).reshape(-1)
+            if which.shape != (k_all,):
+                raise ConfigError(f"reset(mask=...) has shape {np.shape(mask)}; expected "
+                                  f"({k_all},): one bool per world")
+            if not self._ready and not which.all():
+                raise MrenvError("the first reset() must reset every world (mask=None)")
+        obs = (np.zeros(self.observation_space.shape, dtype=np.float32) if not self._ready
+               else self._last_obs.copy())
+        for k in np.flatnonzero(which):
+            obs[k] = self._reset_world(int(k), seeds[k], options)
         n = self.num_robots
-        infos: dict[str, np.ndarray] = {
-            "time": self._time.copy(), "cycle": self._cycle.copy(),
-            "outcome": self._outcome.copy(),
-            "waypoint_index": self._tasks.index.reshape(self.num_envs, n).copy(),
-            "contacts_robot": np.zeros((self.num_envs, n), dtype=np.int64),
-            "contacts_static": np.zeros((self.num_envs, n), dtype=np.int64),
-        }
-        for term in TERMS:
-            infos[f"reward_{term}"] = np.zeros((self.num_envs, n))
-        self.reset_infos = {key: v.copy() for key, v in infos.items()}
-        return obs, infos
+        if not self._ready:
+            self.reset_infos = {
+                "time": np.zeros(k_all), "cycle": np.zeros(k_all, dtype=np.int64),
+                "outcome": np.zeros((k_all, n), dtype=np.int64),
+                "waypoint_index": np.zeros((k_all, n), dtype=np.int64),
+                "contacts_robot": np.zeros((k_all, n), dtype=np.int64),
+                "contacts_static": np.zeros((k_all, n), dtype=np.int64),
+                **{f"reward_{term}": np.zeros((k_all, n)) for term in TERMS},
+            }
+        self._ready = True
+        self._note_reset(which)
+        self._last_obs = obs
+        return obs.copy(), {key: v.copy() for key, v in self.reset_infos.items()}
+
+    def _note_reset(self, which: np.ndarray) -> None:
+        """`reset_infos` rows of the worlds just reset: their episode's start."""
+        wp = self._tasks.index.reshape(self.num_envs, self.num_robots)
+        for key, v in self.reset_infos.items():
+            if key == "waypoint_index":
+                v[which] = wp[which]
+            elif key == "time":
+                v[which] = self._time[which]
+            elif key == "outcome":
+                v[which] = self._outcome[which]
+            else:
+                v[which] = 0
 
     def _reset_world(self, k: int, seed: int | None, options: dict | None) -> np.ndarray:
         env = self.envs[k]
@@ -559,19 +600,19 @@ class MultiRobotVectorEnv(VectorEnv):
             infos["contacts_static"] = np.where(stepping, new_static, 0)
             for term in TERMS:
                 infos[f"reward_{term}"] = np.where(act, terms[term], 0.0).reshape(k, n)
-        if not any_ended:
+        if not any_ended or not self.autoreset:
+            self._last_obs = obs
             return obs, rewards, terminated, truncated, infos
         done_worlds = ended.any(axis=1) & ~self._active.any(axis=1)
         if done_worlds.any():
             final = np.zeros_like(obs)
-            n_wp = self._tasks.index.reshape(k, n)
             for w in np.flatnonzero(done_worlds):
                 final[w] = obs[w]
                 obs[w] = self._reset_world(int(w), None, None)
-                for key, v in self.reset_infos.items():  # the new episode's reset infos
-                    v[w] = n_wp[w] if key == "waypoint_index" else 0
+            self._note_reset(done_worlds)
             infos["final_obs"] = final
             infos["_final_obs"] = done_worlds
+        self._last_obs = obs
         return obs, rewards, terminated, truncated, infos
 
     def _simulate(self, acts: np.ndarray) -> None:
@@ -593,7 +634,10 @@ class MultiRobotVectorEnv(VectorEnv):
         dt = self._dt
         state = self._state
         times = self._time.tolist()
+        running = self._active.any(axis=1)  # a finished world (autoreset=False) stands still
         for w, env in enumerate(self.envs):
+            if not running[w]:
+                continue
             world = env.world
             world.step(accel[w], dd_vel[:, w * nd:(w + 1) * nd], dd_omega[:, w * nd:(w + 1) * nd])
             state[w] = world.read_state()
@@ -602,7 +646,7 @@ class MultiRobotVectorEnv(VectorEnv):
             env.time = t
             env.cycle += 1
         self._time[:] = times
-        self._cycle += 1
+        self._cycle += running
         self._heading[:] = state[..., 0]
         self._pos[:] = state[..., 1:3]
         self._vel[:] = state[..., 3:5]
@@ -791,12 +835,13 @@ class MultiRobotVectorEnv(VectorEnv):
 # --- worlds in worker processes ---------------------------------------------------------------
 
 
-def _worker(conn: Any, scenario: str, num_envs: int, config: dict[str, Any]) -> None:
-    """Serve one block of worlds: ('reset', (seeds, options)), ('step', actions),
+def _worker(conn: Any, scenario: str, num_envs: int, autoreset: bool,
+            config: dict[str, Any]) -> None:
+    """Serve one block of worlds: ('reset', (seeds, options, mask)), ('step', actions),
     ('call', (k, method, args)), ('close', None)."""
     venv: MultiRobotVectorEnv | None = None
     try:
-        venv = MultiRobotVectorEnv(scenario, num_envs, **config)
+        venv = MultiRobotVectorEnv(scenario, num_envs, autoreset=autoreset, **config)
         conn.send(("ok", None))
         while True:
             cmd, data = conn.recv()
@@ -804,7 +849,8 @@ def _worker(conn: Any, scenario: str, num_envs: int, config: dict[str, Any]) -> 
                 if cmd == "step":
                     out: Any = (*venv.step(data), venv._active.copy())
                 elif cmd == "reset":
-                    out = (*venv.reset(seed=data[0], options=data[1]), venv._active.copy())
+                    out = (*venv.reset(seed=data[0], options=data[1], mask=data[2]),
+                           venv._active.copy())
                 elif cmd == "call":
                     k, name, args = data
                     out = getattr(venv.envs[k], name)(*args)
@@ -836,6 +882,7 @@ class ProcessVectorEnv(VectorEnv):
         probe = MultiRobotEnv(scenario=scenario, **config)  # validates the config here
         self._init_spaces(probe, cfg.num_envs)
         probe.close()
+        self.autoreset = cfg.autoreset
         sizes = [len(b) for b in np.array_split(np.arange(cfg.num_envs), cfg.workers)]
         self._bounds = np.concatenate(([0], np.cumsum(sizes))).astype(int)
         ctx = multiprocessing.get_context(cfg.start_method)
@@ -846,7 +893,8 @@ class ProcessVectorEnv(VectorEnv):
         try:
             for size in sizes:
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_worker, args=(child, scenario, size, config),
+                proc = ctx.Process(target=_worker,
+                                   args=(child, scenario, size, cfg.autoreset, config),
                                    daemon=True)
                 proc.start()
                 child.close()
@@ -889,11 +937,19 @@ class ProcessVectorEnv(VectorEnv):
         return (*merged, infos)
 
     def reset(self, seed: int | Sequence[int | None] | None = None,
-              options: dict | None = None) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+              options: dict | None = None,
+              mask: Sequence[bool] | np.ndarray | None = None,
+              ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """As `MultiRobotVectorEnv.reset` (world k gets `seed + k` in whichever worker)."""
         seeds = _world_seeds(seed, self.num_envs)
+        if mask is not None:
+            mask = np.asarray(mask, dtype=bool).reshape(-1)
+            if mask.shape != (self.num_envs,):
+                raise ConfigError(f"reset(mask=...) has shape {mask.shape}; expected "
+                                  f"({self.num_envs},): one bool per world")
         for b, conn in enumerate(self._conns):
-            conn.send(("reset", (seeds[self._bounds[b]:self._bounds[b + 1]], options)))
+            lo, hi = self._bounds[b], self._bounds[b + 1]
+            conn.send(("reset", (seeds[lo:hi], options, None if mask is None else mask[lo:hi])))
         obs, infos = self._gather([self._recv(c) for c in self._conns])
         return obs, infos
 

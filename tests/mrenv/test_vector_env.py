@@ -32,6 +32,7 @@ class Driver:
 def compare_episodes(venv, k, steps, seed=SEED, noise=0.3, **cfg):
     """Step `venv` (K = k worlds of `cfg`) and k separate parallel_envs (seeds seed + j,
     reset() when their agents run out) with the same actions; assert every output equal.
+    Without autoreset, finished worlds are reset with `venv.reset(mask=...)`.
     Returns counts of arrivals, other terminations, truncations and world resets."""
     envs = [mrenv.parallel_env("intersection", **cfg) for _ in range(k)]
     n = envs[0].n
@@ -50,11 +51,15 @@ def compare_episodes(venv, k, steps, seed=SEED, noise=0.3, **cfg):
                 act[j, i] = drv.act(j, i, obs[j][a])
         vobs, vrew, vterm, vtrunc, vinf = venv.step(act)
         reset_mask = vinf.get("_final_obs", np.zeros(k, dtype=bool))
+        finished = ~venv.active.any(axis=1)
+        if not venv.autoreset:
+            assert "_final_obs" not in vinf and not reset_mask.any()
+            reset_mask = finished  # checked against the separate envs below
         for j, e in enumerate(envs):
             stepping = np.zeros(n, dtype=bool)
             stepping[[e.agent_index[a] for a in e.agents]] = True
             o, r, te, tr, inf = e.step({a: act[j, e.agent_index[a]] for a in e.agents})
-            seen = vinf["final_obs"][j] if reset_mask[j] else vobs[j]
+            seen = vinf["final_obs"][j] if reset_mask[j] and venv.autoreset else vobs[j]
             for a in o:
                 i = e.agent_index[a]
                 np.testing.assert_array_equal(o[a], seen[i], err_msg=f"step {t} world {j} {a}")
@@ -72,6 +77,8 @@ def compare_episodes(venv, k, steps, seed=SEED, noise=0.3, **cfg):
                 counts["resets"] += 1
                 obs[j], _ = e.reset()
                 drv.restart(j)
+                if not venv.autoreset:
+                    continue  # reset below, with a mask
                 np.testing.assert_array_equal(
                     np.stack([obs[j][a] for a in e.possible_agents]), vobs[j])
             np.testing.assert_array_equal(e.active, venv.active[j])
@@ -81,6 +88,12 @@ def compare_episodes(venv, k, steps, seed=SEED, noise=0.3, **cfg):
                              "robot_contacts", "static_contacts", "active"):
                     np.testing.assert_array_equal(getattr(a_s, name), getattr(b_s, name))
                 assert a_s.outcomes == b_s.outcomes and a_s.time == b_s.time
+        if not venv.autoreset and finished.any():
+            vobs, vinf = venv.reset(mask=finished)  # continues those worlds' generators
+            for j in np.flatnonzero(finished):
+                np.testing.assert_array_equal(
+                    np.stack([obs[j][a] for a in envs[j].possible_agents]), vobs[j])
+                assert venv.active[j].all() and vinf["time"][j] == 0.0
     return counts
 
 
@@ -121,6 +134,26 @@ def test_two_workers_bit_identical():
         assert counts["resets"] >= 3
         ts = venv.team_state(2)
         assert ts.num_robots == 4
+    finally:
+        venv.close()
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_without_autoreset_finished_worlds_wait_for_a_masked_reset(workers):
+    cfg = dict(num_robots=4, max_cycles=60, collision_terminates=True)
+    venv = mrenv.vector_env("intersection", num_envs=3, workers=workers, autoreset=False, **cfg)
+    try:
+        counts = compare_episodes(venv, 3, steps=150, **cfg)
+        assert counts["resets"] >= 3
+        # a finished world stands still: zeros, no ends, until reset
+        venv.reset(seed=0)
+        for _ in range(60):
+            obs, rew, term, trunc, infos = venv.step(np.zeros((3, 4, 2)))
+        assert trunc.all() and not venv.active.any()
+        obs, rew, term, trunc, infos = venv.step(np.zeros((3, 4, 2)))
+        assert not obs.any() and not rew.any() and not (term | trunc).any()
+        with pytest.raises(mrenv.ConfigError, match="one bool per world"):
+            venv.reset(mask=[True, False])
     finally:
         venv.close()
 
