@@ -25,6 +25,8 @@ from mrenv.team import TeamState, readonly, readonly_copy
 from mrenv.world import World
 
 OUTCOMES = ("running", "arrived", "collided", "timeout")
+# `MultiRobotEnv._infos` writes the reward terms' keys out, in this order
+assert TERMS == ("progress", "arrival", "collision", "lateness", "effort")
 """Every outcome of a robot; `OUTCOME_CODES` numbers them for `info_format="flat"`."""
 OUTCOME_CODES: dict[str, int] = {name: code for code, name in enumerate(OUTCOMES)}
 """The int code of each outcome in flat infos: running 0, arrived 1, collided 2, timeout 3."""
@@ -438,6 +440,7 @@ class MultiRobotEnv(ParallelEnv):
         self._running = self.active & ~self.tasks.done  # active and unfinished
         self._waypoint_rows: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._state: np.ndarray | None = None  # the world's state after the last step
+        self._term_table: np.ndarray | None = None  # the last step's reward terms (_rewards)
         self._scene: tuple | None = None  # see scene_primitives
         self._prev_dist = self._distance()
         self.agents = list(self.possible_agents)
@@ -607,7 +610,9 @@ class MultiRobotEnv(ParallelEnv):
                                        progress.late, acts, cfg.dt, self._reward_weights, table)
             terms = dict(zip(TERMS, table))
             total = table[len(TERMS)]
+            self._term_table = table
         else:
+            self._term_table = None
             terms = reward_terms(self._prev_dist, progress.dist_old, progress.reached,
                                  progress.reached_goal, contacts.robot + contacts.static,
                                  progress.late, acts, cfg.dt)
@@ -717,14 +722,18 @@ class MultiRobotEnv(ParallelEnv):
             self.scan_time = self.time
         self.link.update(self.time, self.pos, self.vel, self.acc, self.active, self.np_random)
 
-    def _upcoming(self) -> np.ndarray:
-        """`tasks.upcoming(time, K)`: x, y and valid change only when a waypoint is reached,
-        so they are cached, and only the time left is recomputed."""
+    def _waypoint_base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`tasks.upcoming(0.0, K)` (x, y, stamp, valid; zero rows invalid), its valid mask and
+        stamps: they change only when a waypoint is reached, so they are cached."""
         cached = self._waypoint_rows
         if cached is None:
             base = self.tasks.upcoming(0.0, self.layout.num_waypoints)  # time left = stamp
             cached = self._waypoint_rows = (base, base[..., 3] > 0.0, base[..., 2].copy())
-        base, valid, stamp = cached
+        return cached
+
+    def _upcoming(self) -> np.ndarray:
+        """`tasks.upcoming(time, K)`, from the cached rows: only the time left is computed."""
+        base, valid, stamp = self._waypoint_base()
         out = base.copy()
         np.subtract(stamp, self.time, out=out[..., 2], where=valid)  # invalid rows stay 0
         return out
@@ -747,7 +756,7 @@ class MultiRobotEnv(ParallelEnv):
                 peer_age = 0.0
             kern.observation_rows(self._obs_template, self.time, self.pos, self.vel, self.acc,
                                   np.cos(self.heading), np.sin(self.heading), self.omega,
-                                  self._upcoming().reshape(n, -1), self.scan,
+                                  self._waypoint_base()[0].reshape(n, -1), self.scan,
                                   self.time - self.scan_time, peers, peers is self._peer_shape,
                                   active, sending, self._extent, self._is_box, peer_age,
                                   self._obs_low, self._obs_high, o32)
@@ -784,25 +793,25 @@ class MultiRobotEnv(ParallelEnv):
         wp = self.tasks.index.tolist()
         rc = contacts.robot.tolist()
         sc = contacts.static.tolist()
-        cols = [v.tolist() for v in terms.values()]
+        table = self._term_table
+        if table is None or tuple(terms) != TERMS:
+            table = np.array([terms[t] for t in TERMS])
+        # one row of Python floats per robot: progress, arrival, collision, lateness, effort
+        per_robot = table[:len(TERMS)].T.tolist()
         if self._flat_info:
-            keys = [f"reward_{t}" for t in TERMS]
             ftime = float(time)
-            infos = {}
-            for a, i in zip(names, steps):
-                info = {"time": ftime, "outcome": OUTCOME_CODES[outcome[i]],
-                        "waypoint_index": wp[i], "contacts_robot": rc[i],
-                        "contacts_static": sc[i]}
-                for key, col in zip(keys, cols):
-                    info[key] = col[i]
-                infos[a] = info
-            return infos
-        term_names = list(terms)
-        per_robot = list(zip(*cols))
+            codes = OUTCOME_CODES
+            return {a: {"time": ftime, "outcome": codes[outcome[i]], "waypoint_index": wp[i],
+                        "contacts_robot": rc[i], "contacts_static": sc[i],
+                        "reward_progress": r[0], "reward_arrival": r[1],
+                        "reward_collision": r[2], "reward_lateness": r[3],
+                        "reward_effort": r[4]}
+                    for a, i, r in zip(names, steps, [per_robot[i] for i in steps])}
         return {a: {"time": time, "outcome": outcome[i], "waypoint_index": wp[i],
                     "contacts": {"robot": rc[i], "static": sc[i]},
-                    "reward_terms": dict(zip(term_names, per_robot[i]))}
-                for a, i in zip(names, steps)}
+                    "reward_terms": {"progress": r[0], "arrival": r[1], "collision": r[2],
+                                     "lateness": r[3], "effort": r[4]}}
+                for a, i, r in zip(names, steps, [per_robot[i] for i in steps])}
 
     def _info(self, i: int, terms: dict[str, list[float]] | None, robot_c: int = 0,
               static_c: int = 0) -> dict[str, Any]:

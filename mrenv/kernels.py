@@ -84,8 +84,10 @@ def observation_rows(template, time, pos, vel, acc, cos_h, sin_h, omega, waypoin
     limits) with every per-step field written in layout order, clipped to [low, high] in float64
     and then rounded to float32 (as `np.maximum`, `np.minimum` and `astype` do).
 
-    The peer rows are `peers` (N, K * 11), or with `ideal` those of `peer_rows_ideal` (from
-    pos, vel, acc, active, sending, extents, is_box, peer_age; `peers` then only gives K)."""
+    `waypoints` (N, K_w * 4) are `TaskTracker.upcoming(0.0, K_w)`'s rows (the stamp in the time
+    left column). The peer rows are `peers` (N, K * 11), or with `ideal` those of
+    `peer_rows_ideal` (from pos, vel, acc, active, sending, extents, is_box, peer_age; `peers`
+    then only gives K)."""
     n, size = template.shape
     nw = waypoints.shape[1]
     nr = scan.shape[1]
@@ -107,8 +109,11 @@ def observation_rows(template, time, pos, vel, acc, cos_h, sin_h, omega, waypoin
         buf[8] = sin_h[i]
         buf[9] = omega[i]
         c = 18  # body (4) and limits (4) come from the template
-        for q in range(nw):
+        for q in range(0, nw, 4):  # x, y, stamp, valid rows: the time left is stamp - time
             buf[c + q] = waypoints[i, q]
+            buf[c + q + 1] = waypoints[i, q + 1]
+            buf[c + q + 2] = waypoints[i, q + 2] - time if waypoints[i, q + 3] > 0.0 else 0.0
+            buf[c + q + 3] = waypoints[i, q + 3]
         c += nw
         for q in range(nr):
             buf[c + q] = scan[i, q]
