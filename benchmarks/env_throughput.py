@@ -3,12 +3,13 @@
     .venv/bin/python benchmarks/env_throughput.py [--steps 1000] [--repeats 5]
         [--scale-steps 300] [--clock process|wall] [--vector]
 
-Side by side, in every repeat and in this order: mrenv's intersection (8 robots, 64-ray lidar
-every step, default peer link, random actions through the parallel API), the same env on its
-numpy code (`MRENV_COMPILED=0`: no numba), MPE2 `simple_spread` (N = 8, parallel API, random
-actions) and the **physics only** stepping of the same world (pymunk's `World.step` and
-`World.read_state` under the accelerations the robots' dynamics command for the random actions;
-the dynamics themselves untimed): the limit. Episodes never end (`max_cycles` 10**9), so every
+Side by side, in every repeat, alternating in 10 blocks and in this order: mrenv's intersection
+(8 robots, 64-ray lidar every step, default peer link, random actions through the parallel API),
+the same env on its numpy code (`MRENV_COMPILED=0`: no numba), MPE2 `simple_spread` (N = 8,
+parallel API, random actions) and the **physics only** stepping of the same world (pymunk's
+`World.step` and `World.read_state` under the accelerations the robots' dynamics command for the
+random actions; the dynamics themselves untimed): the limit. The numpy code and MPE2 take a
+fifth of the steps (they are slower). Episodes never end (`max_cycles` 10**9), so every
 agent steps every step. Rates are medians of the repeats; ratios are taken within each repeat
 and their median reported.
 
@@ -77,20 +78,20 @@ def make(n: int = 8, rays: int = 64, compiled: bool = True) -> mrenv.MultiRobotE
     return env
 
 
-def ours(env: mrenv.MultiRobotEnv, acts: np.ndarray) -> float:
-    """Agent-steps/s of `env.step` with the action dicts of `acts` (steps, n, 2)."""
+def ours(env: mrenv.MultiRobotEnv, acts: np.ndarray) -> tuple[int, float]:
+    """(agent-steps, seconds) of `env.step` with the action dicts of `acts` (steps, n, 2)."""
     agent_steps = 0
     index = env.agent_index
     t0 = clock()
     for a in acts:
         agent_steps += len(env.agents)
         env.step({ag: a[index[ag]] for ag in env.agents})
-    return agent_steps / (clock() - t0)
+    return agent_steps, clock() - t0
 
 
-def physics(env: mrenv.MultiRobotEnv, acts: np.ndarray) -> float:
-    """Agent-steps/s of pymunk alone on `env`'s world: `World.step` and `read_state` under the
-    accelerations the dynamics command for `acts` (computed untimed)."""
+def physics(env: mrenv.MultiRobotEnv, acts: np.ndarray) -> tuple[int, float]:
+    """(agent-steps, seconds) of pymunk alone on `env`'s world: `World.step` and `read_state`
+    under the accelerations the dynamics command for `acts` (computed untimed)."""
     world, dyn, cfg = env.world, env.dynamics, env.config
     state = world.read_state()
     spent = 0.0
@@ -101,7 +102,7 @@ def physics(env: mrenv.MultiRobotEnv, acts: np.ndarray) -> float:
         world.step(accel, dd_vel, dd_omega)
         state = world.read_state()
         spent += clock() - t0
-    return len(acts) * env.n / spent
+    return len(acts) * env.n, spent
 
 
 def mpe2_env(n: int = 8) -> tuple[Any, str]:
@@ -118,30 +119,44 @@ def mpe2_env(n: int = 8) -> tuple[Any, str]:
     raise SystemExit("mpe2 is not installed: pip install -e '.[dev]'")
 
 
-def mpe2_rate(env: Any, acts: np.ndarray) -> float:
-    """Agent-steps/s of MPE2 with random discrete actions (`acts` (steps, n) ints)."""
+def mpe2_rate(env: Any, acts: np.ndarray) -> tuple[int, float]:
+    """(agent-steps, seconds) of MPE2 with random discrete actions (`acts` (steps, n) ints)."""
     agents = list(env.agents)
     agent_steps = 0
     t0 = clock()
     for a in acts:
         agent_steps += len(env.agents)
         env.step(dict(zip(agents, a.tolist())))
-    return agent_steps / (clock() - t0)
+    return agent_steps, clock() - t0
+
+
+BLOCKS = 10
+"""Each repeat alternates the four runs in this many blocks, so that a change of the machine's
+load during a repeat falls on all of them alike."""
 
 
 def side_by_side(steps: int, repeats: int, n: int = 8) -> dict[str, Any]:
-    """Medians of `repeats` of ours (compiled, numpy), MPE2 and physics only, interleaved."""
+    """Medians of `repeats` of ours (compiled, numpy), MPE2 and physics only, interleaved in
+    `BLOCKS` blocks per repeat; MPE2 and the numpy code step `steps // 5` times per repeat (they
+    are slower), the others `steps`."""
     env, env_np, phys = make(n), make(n, compiled=False), make(n)
     mpe, mpe_name = mpe2_env(n)
     rng = np.random.default_rng(0)
     n_actions = int(mpe.action_space(mpe.agents[0]).n)
     rates: dict[str, list[float]] = {"ours": [], "numpy": [], "mpe2": [], "physics": []}
     ratio, ratio_np, share = [], [], []
+    b_fast, b_slow = max(1, steps // BLOCKS), max(1, steps // (5 * BLOCKS))
     for _ in range(repeats):
-        acts = rng.uniform(-1, 1, (steps, n, 2)).astype(np.float32)
-        r = {"ours": ours(env, acts), "numpy": ours(env_np, acts[: max(1, steps // 4)]),
-             "mpe2": mpe2_rate(mpe, rng.integers(0, n_actions, (steps, n))),
-             "physics": physics(phys, acts)}
+        runs = {k: [0, 0.0] for k in rates}
+        for _ in range(BLOCKS):
+            acts = rng.uniform(-1, 1, (b_fast, n, 2)).astype(np.float32)
+            for key, (count, spent) in (
+                    ("ours", ours(env, acts)), ("numpy", ours(env_np, acts[:b_slow])),
+                    ("mpe2", mpe2_rate(mpe, rng.integers(0, n_actions, (b_slow, n)))),
+                    ("physics", physics(phys, acts))):
+                runs[key][0] += count
+                runs[key][1] += spent
+        r = {k: c / t for k, (c, t) in runs.items()}
         for k, v in r.items():
             rates[k].append(v)
         ratio.append(r["ours"] / r["mpe2"])
@@ -161,8 +176,10 @@ def scaling(steps: int, repeats: int, configs: list[tuple[int, int]]) -> list[di
         o, p, s = [], [], []
         for _ in range(repeats):
             acts = rng.uniform(-1, 1, (steps, n, 2)).astype(np.float32)
-            o.append(ours(env, acts))
-            p.append(physics(phys, acts))
+            c_o, t_o = ours(env, acts)
+            c_p, t_p = physics(phys, acts)
+            o.append(c_o / t_o)
+            p.append(c_p / t_p)
             s.append(o[-1] / p[-1])
         rate = statistics.median(o)
         rows.append({"robots": n, "rays": rays, "ours": rate, "us": 1e6 * n / rate,

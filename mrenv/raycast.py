@@ -47,10 +47,17 @@ def _dot2(a0: float, b0: float, a1: float, b1: float) -> float:  # pragma: no co
     return _fma(a1, b1, a0 * b0)
 
 
+_CULL_MARGIN = 1e-6
+"""Metres beyond the range within which primitives are still intersected (see `_kernel`)."""
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _kernel(origins, dirs, world, self_id, max_range, segments, seg_off, seg_owner,
-               circles, circ_off, circ_owner, out):
+            circles, circ_off, circ_owner, out):
     m_total, r = out.shape
+    # primitives farther than this from the origin cannot be hit within max_range (the margin
+    # keeps rounding from deciding: a hit they could give would lie beyond max_range anyway)
+    reach = max_range + _CULL_MARGIN
     for m in range(m_total):
         w = world[m]
         me = self_id[m]
@@ -63,6 +70,12 @@ def _kernel(origins, dirs, world, self_id, max_range, segments, seg_off, seg_own
                 continue
             ax = segments[s, 0]
             ay = segments[s, 1]
+            bx = segments[s, 2]
+            by = segments[s, 3]
+            if (ax - ox > reach and bx - ox > reach) or (ox - ax > reach and ox - bx > reach) \
+                    or (ay - oy > reach and by - oy > reach) \
+                    or (oy - ay > reach and oy - by > reach):
+                continue  # the segment's bounding box lies outside the square of the range
             ex = segments[s, 2] - ax
             ey = segments[s, 3] - ay
             wx = ax - ox
@@ -85,6 +98,8 @@ def _kernel(origins, dirs, world, self_id, max_range, segments, seg_off, seg_own
             fx = ox - circles[c, 0]
             fy = oy - circles[c, 1]
             rad = circles[c, 2]
+            if fx * fx + fy * fy > (reach + rad) * (reach + rad):
+                continue  # beyond the range (and the origin is not inside it)
             cc = fx * fx + fy * fy - rad * rad
             if cc <= 0.0:  # the ray starts inside the circle: it hits at once
                 inside = True
