@@ -1,7 +1,7 @@
 """Vector env throughput: K worlds stepped together against the physics-only limit, and PPO.
 
     .venv/bin/python benchmarks/vector_throughput.py [--ks 1 4 16 64] [--steps 300]
-        [--repeats 5] [--workers 2] [--ppo-timesteps 8192] [--sb3-before OLD_VEC_ENV.py]
+        [--repeats 5] [--workers 2] [--ppo-timesteps 8192] [--sb3-before-rev REV]
 
 Intersection with 8 robots (arms 5 m long), 64-ray lidar every step, default peer link, random
 actions, one process (`OMP_NUM_THREADS=1`, torch on one thread), timed by this process's CPU
@@ -17,8 +17,9 @@ PPO: `model.learn` with the project's hyperparameters (baselines/sb3/hyperparams
 intersection, 8 robots: 2 copies, 16 slots) through `baselines.sb3.vec_env.MultiRobotVecEnv`;
 the wall time splits into the env (`step_wait`: the vector step and the features), PPO's
 updates (`train`) and the rest (the policy's forward passes and the rollout buffer).
-`--sb3-before FILE` also measures the `MultiRobotVecEnv` class of FILE in the same run (e.g. the
-wrapper of an earlier commit, `git show <commit>:baselines/sb3/vec_env.py > FILE`).
+`--sb3-before-rev REV` also measures, in the same run and on the same env, the
+`MultiRobotVecEnv` of baselines/sb3/vec_env.py as it was at git revision REV (`9411a71^`: the
+wrapper that stepped each copy's ParallelEnv with dicts, before it ran on the vector env).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ import argparse
 import importlib.util
 import os
 import statistics
+import subprocess
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -35,7 +38,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
-from common import add_results_args, save_results  # noqa: E402
+from common import ROOT, add_results_args, save_results  # noqa: E402
 
 import mrenv  # noqa: E402
 from mrenv.vector import MultiRobotVectorEnv  # noqa: E402
@@ -208,13 +211,19 @@ def measure_workers(k: int = 16, workers: int = 2, robots: int = 8, rays: int = 
     return out
 
 
-def load_vec_env_class(path: str | Path) -> type:
-    """`MultiRobotVecEnv` of the Python file `path` (an earlier version of the SB3 wrapper)."""
-    spec = importlib.util.spec_from_file_location("vec_env_before", str(path))
-    if spec is None or spec.loader is None:
-        raise FileNotFoundError(path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def load_vec_env_class(rev: str) -> type:
+    """`MultiRobotVecEnv` of baselines/sb3/vec_env.py at git revision `rev` (an earlier version
+    of the SB3 wrapper), loaded from `git show` into a temporary module."""
+    src = subprocess.run(["git", "show", f"{rev}:baselines/sb3/vec_env.py"], cwd=ROOT,
+                         check=True, capture_output=True, text=True).stdout
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "vec_env_before.py"
+        path.write_text(src)
+        spec = importlib.util.spec_from_file_location("vec_env_before", str(path))
+        if spec is None or spec.loader is None:  # pragma: no cover
+            raise ImportError(path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
     return module.MultiRobotVecEnv
 
 
@@ -283,8 +292,9 @@ def main() -> None:
                     "(0: skip it)")
     ap.add_argument("--ppo-timesteps", type=int, default=8192, help="0: skip PPO")
     ap.add_argument("--ppo-repeats", type=int, default=3)
-    ap.add_argument("--sb3-before", type=Path, default=None,
-                    help="a Python file with an earlier MultiRobotVecEnv, measured alongside")
+    ap.add_argument("--sb3-before-rev", default=None,
+                    help="git revision whose baselines/sb3/vec_env.py is measured alongside "
+                         "(e.g. 9411a71^)")
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="process",
                     help="process: CPU time of this process (default); wall: elapsed time")
     add_results_args(ap)
@@ -328,9 +338,9 @@ def main() -> None:
 
     if args.ppo_timesteps > 0:
         variants: list[tuple[str, type | None]] = [("vector env (this commit)", None)]
-        if args.sb3_before is not None:
-            variants.insert(0, (f"before ({args.sb3_before.name})",
-                                load_vec_env_class(args.sb3_before)))
+        if args.sb3_before_rev is not None:
+            variants.insert(0, (f"dict wrapper of {args.sb3_before_rev}",
+                                load_vec_env_class(args.sb3_before_rev)))
         ppo_rows = []
         for label, cls in variants:
             res = [measure_ppo(cls, args.robots, args.ppo_timesteps, seed=s)
@@ -358,8 +368,10 @@ def main() -> None:
                        "of the same worlds, the limit. Clock: " + args.clock + " time"
                        + (" (CPU time of this process, so that other processes on a shared "
                           "machine do not count)" if args.clock == "process" else "")
-                       + "; the workers row uses wall time. Timings depend on the machine and "
-                       "its load: compare within one run.",
+                       + "; the workers row uses wall time. K parallel_envs: the same worlds "
+                       "as separate envs stepped with dicts (steps / 4 of them). At K = 1 the "
+                       "vector env's batching buys nothing and a parallel_env is faster. "
+                       "Timings depend on the machine and its load: compare within one run.",
                  align=aligns)
 
 

@@ -37,7 +37,10 @@ with `infos["_final_obs"]` (K,) True for the worlds reset. Both keys are present
 which some world reset; a `final_obs` row is the robot's last real observation where it ended on
 this step and zeros where it had finished earlier (its last observation was then returned on the
 step it ended). `rewards`, `terminated`, `truncated` and every other info describe the step
-taken, before any reset.
+taken, before any reset. With `vector_env(..., autoreset=False)` a finished world stays
+finished instead (its rows zeros and False, its physics not stepped) until
+`reset(mask=...)` resets the worlds where the (K,) mask is True (continuing their generators
+unless seeds are given); the TorchRL batched env (`mrenv.integrations.torchrl_vector`) runs so.
 
 **Infos** arrays: `time` (K,) s and `cycle` (K,) of each world after the step; per robot (K, N)
 `outcome` (`mrenv.OUTCOME_CODES`), `waypoint_index`, `contacts_robot` and `contacts_static`
