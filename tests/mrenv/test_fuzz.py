@@ -147,3 +147,18 @@ def test_an_accepted_nan_action_is_caught(monkeypatch: pytest.MonkeyPatch) -> No
                         lambda self, actions: np.zeros((self.n, 2)))
     with pytest.raises(FuzzFailure, match="accepted"):
         run_case(_case(bad_rate=1.0))
+
+
+@pytest.mark.xfail(strict=True, reason="known: a differential-drive body's velocity is set at "
+                   "every substep, so contact impulses are discarded and a fast one (2 m/s, "
+                   "radius 0.1 m) drives through walls (docs/decisions.md, 'Fuzzing')")
+def test_a_fast_diff_drive_robot_stays_behind_the_walls() -> None:
+    robot = {"model": "diff_drive", "shape": "circle", "radius": 0.1, "max_speed": 2.0,
+             "max_accel": 8.0, "max_omega": 3.0}
+    env = mrenv.parallel_env("intersection", num_robots=1, robot=robot, max_cycles=200)
+    env.reset(seed=0)
+    walls = env.scenario_spec.walls
+    while env.agents:
+        before = env.team_state().positions.copy()
+        env.step({"robot_0": np.array([1.0, 0.3])})  # full speed, turning slowly: sweeps walls
+        assert not crossings(before, env.team_state().positions, walls).any()
