@@ -286,6 +286,9 @@ class MultiRobotEnv(ParallelEnv):
         self._no_reached = np.zeros(self.n, dtype=np.int64)  # shared by every step: never
         self._no_goal = np.zeros(self.n, dtype=bool)  # written to (read-only arrays would
         # make the kernels compile a second time, for read-only types)
+        self._no_ends = _Ends(np.zeros(self.n, dtype=bool), np.zeros(self.n, dtype=bool))
+        self._no_contacts = _Contacts(np.zeros(self.n, dtype=np.int64),
+                                      np.zeros(self.n, dtype=np.int64))
         self._peer_shape = np.zeros((self.n, self.layout.slices["peers"].stop
                                      - self.layout.slices["peers"].start))
         self._act_space = gymnasium.spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
@@ -551,11 +554,11 @@ class MultiRobotEnv(ParallelEnv):
 
     def _contacts(self) -> _Contacts:
         """Contacts that began during the step: logged, counted per robot and returned."""
-        new_robot = np.zeros(self.n, dtype=np.int64)
-        new_static = np.zeros(self.n, dtype=np.int64)
         popped = self.world.pop_contacts()
         if not popped:
-            return _Contacts(new_robot, new_static)
+            return self._no_contacts
+        new_robot = np.zeros(self.n, dtype=np.int64)
+        new_static = np.zeros(self.n, dtype=np.int64)
         for c in popped:
             self.contact_log.append((self.time, c.a, c.b))
             if c.is_static:
@@ -624,6 +627,8 @@ class MultiRobotEnv(ParallelEnv):
     def _terminations(self, contacts: _Contacts, progress: _Progress) -> _Ends:
         """Who ends this step and why; sets their outcome."""
         cfg = self.config
+        if not (self._moved_on or cfg.collision_terminates or self.cycle >= cfg.max_cycles):
+            return self._no_ends  # nobody arrived, collisions do not end, time is not up
         terminated = progress.reached_goal.copy()
         if self._moved_on:
             for i in np.flatnonzero(progress.reached_goal):
@@ -653,16 +658,22 @@ class MultiRobotEnv(ParallelEnv):
         steps = stepping
         names = agents if steps is self._all_idx else [agents[i] for i in steps]
         rewards_l = rewards_arr.tolist()
-        term_l = ends.terminated.tolist()
-        trunc_l = ends.truncated.tolist()
         rewards = {a: rewards_l[i] for a, i in zip(names, steps)}
-        terms_out = {a: term_l[i] for a, i in zip(names, steps)}
-        truncs = {a: trunc_l[i] for a, i in zip(names, steps)}
+        if ends is self._no_ends:
+            terms_out = dict.fromkeys(names, False)
+            truncs = dict.fromkeys(names, False)
+        else:
+            term_l = ends.terminated.tolist()
+            trunc_l = ends.truncated.tolist()
+            terms_out = {a: term_l[i] for a, i in zip(names, steps)}
+            truncs = {a: trunc_l[i] for a, i in zip(names, steps)}
         infos = self._infos(names, steps, terms, contacts)
         return obs, rewards, terms_out, truncs, infos
 
     def _retire(self, ends: _Ends) -> None:
         """Robots that ended leave `agents` and the physics."""
+        if ends is self._no_ends:
+            return
         ended = ends.terminated | ends.truncated
         if not ended.any():
             return
