@@ -164,7 +164,8 @@ def side_by_side(steps: int, repeats: int, n: int = 8) -> dict[str, Any]:
         share.append(r["ours"] / r["physics"])
     med = {k: statistics.median(v) for k, v in rates.items()}
     return {**med, "ratio": statistics.median(ratio), "ratio_numpy": statistics.median(ratio_np),
-            "share": statistics.median(share), "mpe2_name": mpe_name}
+            "ratio_range": (min(ratio), max(ratio)), "share": statistics.median(share),
+            "mpe2_name": mpe_name}
 
 
 def scaling(steps: int, repeats: int, configs: list[tuple[int, int]]) -> list[dict[str, Any]]:
@@ -260,15 +261,18 @@ def main() -> None:
 
     sb = side_by_side(args.steps, args.repeats)
     print(f"\n8 agents, side by side ({args.clock} time, medians of {args.repeats}):")
+    lo, hi = sb["ratio_range"]
     print(f"  mrenv intersection, 64 rays  {_fmt(sb['ours']):>9} agent-steps/s  "
-          f"{sb['ratio']:.1f}x MPE2, {100 * sb['share']:.0f} % of physics only")
+          f"{sb['ratio']:.1f}x MPE2 (repeats {lo:.1f}-{hi:.1f}x), "
+          f"{100 * sb['share']:.0f} % of physics only")
     print(f"  same, numpy code (no numba)  {_fmt(sb['numpy']):>9} agent-steps/s  "
           f"{sb['ratio_numpy']:.1f}x MPE2")
     print(f"  MPE2 {sb['mpe2_name']:<23} {_fmt(sb['mpe2']):>9} agent-steps/s")
     print(f"  physics only (the limit)     {_fmt(sb['physics']):>9} agent-steps/s")
     main_rows = [
         ["mrenv intersection (compiled, the default)", _fmt(sb["ours"]),
-         f"{8e6 / sb['ours']:.0f}", f"{sb['ratio']:.1f}x", f"{100 * sb['share']:.0f} %"],
+         f"{8e6 / sb['ours']:.0f}", f"{sb['ratio']:.1f}x ({lo:.1f}-{hi:.1f}x)",
+         f"{100 * sb['share']:.0f} %"],
         ["mrenv intersection, numpy code (MRENV_COMPILED=0)", _fmt(sb["numpy"]),
          f"{8e6 / sb['numpy']:.0f}", f"{sb['ratio_numpy']:.1f}x",
          f"{100 * sb['numpy'] / sb['physics']:.0f} %"],
@@ -299,7 +303,8 @@ def main() -> None:
 
     tables: list[tuple[str, list[str], list[list[Any]]]] = [
         (f"8 agents side by side (medians of {args.repeats} x {args.steps} steps)",
-         ["env", "agent-steps/s", "us / env step", "vs MPE2", "of physics only"], main_rows),
+         ["env", "agent-steps/s", "us / env step", "vs MPE2 (range over the repeats)",
+          "of physics only"], main_rows),
         (f"Scaling (medians of {args.repeats} x {args.scale_steps} steps)",
          ["robots", "rays", "agent-steps/s", "us / env step", "physics only",
           "of physics only"], scale_rows),
