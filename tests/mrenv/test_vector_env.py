@@ -29,12 +29,12 @@ class Driver:
         return np.clip(a + self.rng.normal(0.0, self.noise, 2), -1.0, 1.0).astype(np.float32)
 
 
-def compare_episodes(venv, k, steps, seed=SEED, noise=0.3, **cfg):
+def compare_episodes(venv, k, steps, seed=SEED, noise=0.3, scenario="intersection", **cfg):
     """Step `venv` (K = k worlds of `cfg`) and k separate parallel_envs (seeds seed + j,
     reset() when their agents run out) with the same actions; assert every output equal.
     Without autoreset, finished worlds are reset with `venv.reset(mask=...)`.
     Returns counts of arrivals, other terminations, truncations and world resets."""
-    envs = [mrenv.parallel_env("intersection", **cfg) for _ in range(k)]
+    envs = [mrenv.parallel_env(scenario, **cfg) for _ in range(k)]
     n = envs[0].n
     vobs, vinf = venv.reset(seed=seed)
     obs = [e.reset(seed=seed + j)[0] for j, e in enumerate(envs)]
@@ -123,6 +123,16 @@ def test_bit_identical_to_separate_parallel_envs(name):
     assert counts["truncated"] > 0
     if name in ("fireflies", "collisions", "few_peers_silent"):
         assert counts["arrived"] > 0  # robots left their worlds early
+
+
+@pytest.mark.parametrize("scenario", ["maze", "obstacle_field"])
+def test_bit_identical_on_scenarios_whose_episodes_differ_in_size(scenario):
+    """Episodes with different numbers of walls, obstacles and waypoints in the worlds (the
+    stacked scene and routes are padded and grown as worlds reset)."""
+    cfg = dict(max_cycles=60, collision_terminates=True)
+    venv = mrenv.vector_env(scenario, num_envs=3, **cfg)
+    counts = compare_episodes(venv, 3, steps=150, scenario=scenario, **cfg)
+    assert counts["resets"] >= 3
 
 
 def test_two_workers_bit_identical():
