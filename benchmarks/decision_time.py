@@ -5,7 +5,7 @@
 Intersection, both presets, closed loop at 25 Hz, env and planners in this one process (one
 core). Every `act` is timed from outside (`time.perf_counter` around the call), so the figure
 includes everything the planner does. Each preset runs with its per-decision budget
-(`PlannerConfig.deadline.budget`, default 10 ms) and, as the reference in the same run, with
+(`PlannerConfig.deadline.budget`, default 20 ms) and, as the reference in the same run, with
 the budget off (`budget=inf`). Reported per cell: median, p99, p99.9 and max (ms), the share of
 decisions over the budget and over the 40 ms control period, and which fallback rungs the
 deadline forced. The first decision of each robot (solver set-up) is included.

@@ -31,6 +31,7 @@ Prediction = Literal["constant_acceleration", "constant_velocity", "paper"]
 Backend = Literal["proxsuite", "daqp"]
 DeadlockRule = Literal["none", "right_hand"]
 DiffDriveTracker = Literal["mpc", "offset"]
+GuidanceMode = Literal["none", "grid"]
 
 
 def _check_choices(section: Any) -> None:
@@ -266,6 +267,30 @@ class TrackingConfig:
 
 
 @dataclass(frozen=True)
+class GuidanceConfig:
+    """The aim around obstacles (ours, `planner.guidance`): with `mode='grid'`, when the
+    straight segment to the target crosses a lidar return inflated by the robot's radius +
+    `clearance`, the aim moves to the farthest point in sight along a shortest path through a
+    grid of `cell` m reaching `window` m around the robot (cells within `margin` more of a return
+    cost up to `margin_cost` extra; returns remembered for `memory` s; the path searched again
+    every `period` s)."""
+
+    mode: GuidanceMode = "grid"
+    cell: float = 0.1
+    window: float = 4.0
+    period: float = 0.2
+    clearance: float = 0.05
+    margin: float = 0.3
+    margin_cost: float = 4.0
+    memory: float = 5.0
+
+    def __post_init__(self) -> None:
+        _check_choices(self)
+        _check_numbers(self, positive=("cell", "window"),
+                       non_negative=("clearance", "margin", "margin_cost", "memory", "period"))
+
+
+@dataclass(frozen=True)
 class DeadlineConfig:
     """The hard time bound of one decision (ours; see `planner.deadline`): `act` returns within
     `budget` s of wall time (inf: no bound, and plans that do not depend on the clock). The
@@ -275,7 +300,7 @@ class DeadlineConfig:
     offset-point law when less than `tracker_reserve` is left. Over budget means the fallback
     ladder, never a late action."""
 
-    budget: float = 0.010
+    budget: float = 0.020
     tracker_reserve: float = 0.002
 
     def __post_init__(self) -> None:
@@ -295,6 +320,7 @@ SECTIONS: dict[str, type] = {
     "fallback": FallbackConfig,
     "deadlock": DeadlockConfig,
     "tracking": TrackingConfig,
+    "guidance": GuidanceConfig,
     "deadline": DeadlineConfig,
 }
 
@@ -308,6 +334,7 @@ _PAPER: dict[str, dict[str, Any]] = {
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
     "deadlock": {"rule": "none"},
+    "guidance": {"mode": "none"},
 }
 PRESETS = ("best", "paper")
 
@@ -329,6 +356,7 @@ class PlannerConfig:
     fallback: FallbackConfig = field(default_factory=FallbackConfig)
     deadlock: DeadlockConfig = field(default_factory=DeadlockConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    guidance: GuidanceConfig = field(default_factory=GuidanceConfig)
     deadline: DeadlineConfig = field(default_factory=DeadlineConfig)
 
     _nested = SECTIONS

@@ -29,6 +29,7 @@ from mrenv.observation import ObservationLayout
 from planner.bezier import PiecewiseBezier
 from planner.config import PlannerConfig
 from planner.deadline import LATE, Deadline
+from planner.guidance import make_guidance
 from planner.observation import EgoObservation, decode
 from planner.obstacles import LidarObstacles
 from planner.polynomial import PolynomialBasis
@@ -140,6 +141,7 @@ class QPPlanner:
         self.obstacles = LidarObstacles(cfg.perception, layout.ray_angles, layout.lidar_range)
         self.target = make_target_rule(cfg.waypoints, traj.horizon)
         self.deadlock = make_deadlock_rule(cfg.deadlock)
+        self.guidance = make_guidance(cfg.guidance, layout.ray_angles, layout.lidar_range)
         self.regions, region_rows = make_regions(cfg.regions, self.basis, self.ts,
                                                  layout.max_peers, cfg.perception.max_circles)
         self.builder = QPBuilder(
@@ -161,6 +163,7 @@ class QPPlanner:
         self.last_plan = None
         self.last_accepted = None
         self.deadlock.reset()
+        self.guidance.reset()
         self.obstacles.reset()
         self.solver.reset()
         for tracker in self.trackers:
@@ -174,7 +177,7 @@ class QPPlanner:
         # the last accepted plan re-expressed from now: warm start, linearisation, fallback
         prev = self.basis.shift(last[1], ego.time - last[0]) if last is not None else None
         circles = self.obstacles(ego)
-        target = self.deadlock.aim(ego, self.target(ego), circles)
+        target = self.deadlock.aim(ego, self.guidance(ego, self.target(ego), circles), circles)
         regions = self.regions.build(ego, circles, prev)
         qp = self.builder.build(ego, target, circles, regions, prev, last)
         solution = self.ladder.solve(qp, ego, regions, prev,

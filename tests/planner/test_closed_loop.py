@@ -10,6 +10,8 @@ for both trackers.
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 import mrenv
@@ -17,11 +19,16 @@ from planner import PlannerConfig, make_policies
 
 pytestmark = pytest.mark.slow
 
+# No decision deadline: these episodes must not depend on how loaded the machine is (with the
+# default 20 ms budget, a test run beside other jobs braked robots on time limits).
+UNTIMED = {"deadline": {"budget": math.inf}}
+
 
 def run(seed: int, cfg: PlannerConfig | None = None, **env_kwargs
         ) -> tuple[mrenv.MultiRobotEnv, mrenv.EpisodeResult]:
     env = mrenv.parallel_env("intersection", **env_kwargs)
-    result = mrenv.rollout(env, make_policies(env, cfg or PlannerConfig.best()), seed=seed)
+    cfg = (cfg or PlannerConfig.best()).replace(**UNTIMED)
+    result = mrenv.rollout(env, make_policies(env, cfg), seed=seed)
     return env, result
 
 
@@ -60,4 +67,5 @@ def test_circle_swap_6_without_jitter() -> None:
     """The perfectly symmetric swap deadlocks buffered cells in the centre; the right-hand rule
     (past a right angle, waypoint terms dropped while escaping) turns the ring until all pass."""
     env = mrenv.parallel_env("circle_swap", num_robots=6)
-    check(env, mrenv.rollout(env, make_policies(env), seed=0))
+    check(env, mrenv.rollout(env, make_policies(env, PlannerConfig().replace(**UNTIMED)),
+                             seed=0))

@@ -38,7 +38,7 @@ def test_deadline_counts_down_and_keeps_a_reserve() -> None:
 
 
 def test_config_takes_a_positive_budget_or_none() -> None:
-    assert PlannerConfig().deadline.budget == 0.010
+    assert PlannerConfig().deadline.budget == 0.020
     off = PlannerConfig().replace(deadline={"budget": math.inf})
     assert PlannerConfig.from_dict(off.to_dict()) == off
     for bad in (0.0, -1.0, math.nan, "fast"):

@@ -34,7 +34,8 @@ def before() -> PlannerConfig:
         waypoints={"target": "beyond_horizon"},
         regions={"obstacle_normals": "position", "overlap_margin": 1e-3},
         perception={"memory": 0.0},
-        deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True})
+        deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True},
+        guidance={"mode": "none"})
 
 
 # name -> (planner config, env kwargs, seed); each one exercises a different set of components

@@ -1,0 +1,265 @@
+"""Stage 3b (ours): a path around the obstacles the lidar has shown, for the aim.
+
+One convex safe region per sample cannot reach a target behind an obstacle: its plane on that
+obstacle cuts the way off, and the robot stops in front of it (a local minimum: in the forest
+swap every robot stalled within 2 m of its start, with only one peer in the scene). Guidance
+turns the straight aim into one along a shortest path through a grid around the robot:
+
+1. the lidar returns of this scan and of the last `memory` s, heard peers' returns removed
+   (peers are the regions' business), stamped into a grid of `cell` m around the robot:
+   blocked within the robot's radius + `clearance` of a return, dearer within `margin` more
+   (paths keep to the middle of gaps);
+2. if the straight segment to the target is free, the target stays as it is;
+3. else Dijkstra from the robot's cell (8-connected, compiled) towards the next waypoint
+   (searched again every `period` s, the last path followed in between); the aim becomes the
+   farthest path point in straight sight, no farther along the path than the target was.
+
+Unknown space counts as free, so the path is optimistic and is searched again every cycle.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from numba import njit
+
+from planner.config import GuidanceConfig
+from planner.observation import EgoObservation
+from planner.targets import Target
+
+BLOCKED = 1e3  # cost of a cell within the robot's radius + clearance of a return
+_STEPS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)],
+                  dtype=np.int64)
+
+
+@njit(cache=True)
+def _stamp(cost: np.ndarray, origin: np.ndarray, cell: float, discs: np.ndarray,
+           r_block: float, r_soft: float, soft_cost: float) -> None:
+    """Raise the cost of cells near each disc (x, y, r; a lidar return has r = 0): BLOCKED
+    within r_block of its edge, up to 1 + soft_cost falling linearly to 1 at r_soft."""
+    n = cost.shape[0]
+    for k in range(discs.shape[0]):
+        reach = int(math.ceil((r_soft + discs[k, 2]) / cell))
+        ci = int(math.floor((discs[k, 0] - origin[0]) / cell))
+        cj = int(math.floor((discs[k, 1] - origin[1]) / cell))
+        for i in range(max(ci - reach, 0), min(ci + reach + 1, n)):
+            x = origin[0] + (i + 0.5) * cell - discs[k, 0]
+            for j in range(max(cj - reach, 0), min(cj + reach + 1, n)):
+                y = origin[1] + (j + 0.5) * cell - discs[k, 1]
+                d = math.sqrt(x * x + y * y) - discs[k, 2]
+                if d <= r_block:
+                    c = BLOCKED
+                elif d < r_soft:
+                    c = 1.0 + soft_cost * (r_soft - d) / (r_soft - r_block)
+                else:
+                    continue
+                if c > cost[i, j]:
+                    cost[i, j] = c
+
+
+@njit(cache=True)
+def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Path costs from (si, sj) over the grid (step cost: mean cell cost x step length) and
+    each cell's predecessor (flat index; -1 none)."""
+    n = cost.shape[0]
+    dist = np.full(n * n, np.inf)
+    pred = np.full(n * n, -1, dtype=np.int64)
+    heap_d = np.empty(8 * n * n + 1)
+    heap_v = np.empty(8 * n * n + 1, dtype=np.int64)
+    size = 0
+    start = si * n + sj
+    dist[start] = 0.0
+    heap_d[0], heap_v[0] = 0.0, start
+    size = 1
+    while size > 0:
+        d, v = heap_d[0], heap_v[0]
+        size -= 1
+        # pop: move the last entry to the root and sift down
+        heap_d[0], heap_v[0] = heap_d[size], heap_v[size]
+        k = 0
+        while True:
+            c = 2 * k + 1
+            if c >= size:
+                break
+            if c + 1 < size and heap_d[c + 1] < heap_d[c]:
+                c += 1
+            if heap_d[c] >= heap_d[k]:
+                break
+            heap_d[k], heap_d[c] = heap_d[c], heap_d[k]
+            heap_v[k], heap_v[c] = heap_v[c], heap_v[k]
+            k = c
+        if d > dist[v]:
+            continue
+        vi, vj = v // n, v % n
+        for s in range(steps.shape[0]):
+            i, j = vi + steps[s, 0], vj + steps[s, 1]
+            if i < 0 or j < 0 or i >= n or j >= n:
+                continue
+            length = 1.4142135623730951 if steps[s, 0] != 0 and steps[s, 1] != 0 else 1.0
+            nd = d + 0.5 * (cost[vi, vj] + cost[i, j]) * length
+            w = i * n + j
+            if nd < dist[w]:
+                dist[w] = nd
+                pred[w] = v
+                # push and sift up
+                k = size
+                heap_d[k], heap_v[k] = nd, w
+                size += 1
+                while k > 0:
+                    p = (k - 1) // 2
+                    if heap_d[p] <= heap_d[k]:
+                        break
+                    heap_d[k], heap_d[p] = heap_d[p], heap_d[k]
+                    heap_v[k], heap_v[p] = heap_v[p], heap_v[k]
+                    k = p
+    return dist, pred
+
+
+@njit(cache=True)
+def _segment_free(cost: np.ndarray, origin: np.ndarray, cell: float, a: np.ndarray,
+                  b: np.ndarray) -> bool:
+    """No BLOCKED cell on the segment a-b (sampled at half a cell; parts outside the grid are
+    free)."""
+    n = cost.shape[0]
+    length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2)
+    m = int(length / (0.5 * cell)) + 1
+    for k in range(m + 1):
+        f = k / m
+        i = int(math.floor((a[0] + f * (b[0] - a[0]) - origin[0]) / cell))
+        j = int(math.floor((a[1] + f * (b[1] - a[1]) - origin[1]) / cell))
+        if 0 <= i < n and 0 <= j < n and cost[i, j] >= BLOCKED:
+            return False
+    return True
+
+
+class NoGuidance:
+    """The straight aim (the paper)."""
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
+        return target
+
+
+def _compile() -> None:
+    """Run each kernel once: the first call compiles (or loads the cache), which takes far
+    longer than a decision's budget, so it is paid when a planner is built, not in `act`."""
+    cost = np.ones((3, 3))
+    origin = np.zeros(2)
+    _stamp(cost, origin, 1.0, np.zeros((1, 3)), 0.5, 1.0, 1.0)
+    _dijkstra(cost, 1, 1, _STEPS)
+    _segment_free(cost, origin, 1.0, origin, np.ones(2))
+
+
+class GridGuidance:
+    """The aim along a grid path around the lidar's obstacles (see the module docstring)."""
+
+    _compiled = False
+
+    def __init__(self, config: GuidanceConfig, ray_angles: Sequence[float],
+                 lidar_range: float) -> None:
+        if not GridGuidance._compiled:
+            _compile()
+            GridGuidance._compiled = True
+        self.cfg = config
+        self.ray_angles = np.asarray(ray_angles, dtype=np.float64)
+        self.lidar_range = float(lidar_range)
+        self.size = 2 * int(math.ceil((min(self.lidar_range, config.window) + 0.5)
+                                      / config.cell))
+        self.reset()
+
+    def reset(self) -> None:
+        self.discs = np.zeros((0, 3))
+        self.stamps = np.zeros(0)
+        self.path = np.zeros((0, 2))  # the last searched path (world frame) and when
+        self.path_time = -math.inf
+
+    def obstacles(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+        """This cycle's obstacle circles and lidar returns (world frame, heard peers' removed;
+        a return is a disc of radius 0) joined to the remembered ones of the last `memory` s,
+        one per cell. The circles cover what the returns miss: a tree's flanks, seen at a
+        grazing angle, return few rays."""
+        hit = ego.lidar < self.lidar_range - 1e-6
+        scan_p = ego.position - ego.velocity * ego.lidar_age
+        theta = ego.heading - ego.omega * ego.lidar_age + self.ray_angles[hit]
+        r = ego.lidar[hit].astype(np.float64)
+        pts = scan_p + r[:, None] * np.column_stack((np.cos(theta), np.sin(theta)))
+        peers = ego.peers
+        if peers.count and len(pts):
+            pp, pr = peers.positions[peers.present], peers.radii[peers.present]
+            d = np.linalg.norm(pts[:, None, :] - pp[None, :, :], axis=2)
+            pts = pts[~(d < pr[None, :] + 0.15).any(axis=1)]
+        new = np.concatenate((circles[:, :3], np.column_stack((pts, np.zeros(len(pts))))))
+        keep = self.stamps > ego.time - self.cfg.memory
+        discs = np.concatenate((new, self.discs[keep]))
+        stamps = np.concatenate((np.full(len(new), ego.time), self.stamps[keep]))
+        _, first = np.unique(np.floor(discs[:, :2] / self.cfg.cell).astype(np.int64), axis=0,
+                             return_index=True)
+        self.discs, self.stamps = discs[first], stamps[first]
+        return self.discs
+
+    def search(self, ego: EgoObservation, target: Target, cost: np.ndarray,
+               origin: np.ndarray) -> np.ndarray:
+        """Dijkstra from the robot's cell towards the next waypoint: to its cell when the grid
+        holds it, else to the border cell that minimises path cost + straight distance to it.
+        The path's cell centres (world frame), the robot's cell first."""
+        n, cell = self.size, self.cfg.cell
+        si = sj = n // 2
+        dist, pred = _dijkstra(cost, si, sj, _STEPS)
+        cx, cy = (origin[:, None] + (np.arange(n) + 0.5) * cell)
+        # the target lies on the straight way to the next waypoint
+        valid = np.flatnonzero(ego.waypoints.valid)
+        gx, gy = (ego.waypoints.points[valid[0]] if len(valid) else target.point)
+        to_goal = np.hypot(cx[:, None] - gx, cy[None, :] - gy) / cell
+        candidates = to_goal <= 1.5
+        candidates[[0, -1], :] = candidates[:, [0, -1]] = True
+        score = np.where(candidates.ravel(), dist + to_goal.ravel(), np.inf)
+        end = int(np.argmin(score))
+        path = [end]
+        while path[-1] != si * n + sj and pred[path[-1]] >= 0:
+            path.append(int(pred[path[-1]]))
+        cells = np.array(path[::-1])
+        return np.column_stack((cx[cells // n], cy[cells % n]))
+
+    def __call__(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
+        cfg = self.cfg
+        discs = self.obstacles(ego, circles)
+        if not len(discs):
+            return target
+        p = np.asarray(ego.position, dtype=np.float64)
+        n, cell = self.size, cfg.cell
+        origin = p - 0.5 * n * cell
+        cost = np.ones((n, n))
+        r_block = ego.radius + cfg.clearance
+        _stamp(cost, origin, cell, discs, r_block, r_block + cfg.margin, cfg.margin_cost)
+        if _segment_free(cost, origin, cell, p, target.point):
+            return target
+        if ego.time - self.path_time >= cfg.period - 1e-6 or len(self.path) < 2:
+            self.path = self.search(ego, target, cost, origin)
+            self.path_time = ego.time
+        # from the path's point nearest the robot on
+        start = int(np.argmin(np.linalg.norm(self.path - p, axis=1))) if len(self.path) else 0
+        xy = np.concatenate((p[None, :], self.path[start + 1:]))
+        along = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))))
+        reach = float(np.linalg.norm(target.point - p))
+        aim = 0
+        for k in range(1, len(xy)):
+            if along[k] > reach:
+                break
+            if _segment_free(cost, origin, cell, p, xy[k]):
+                aim = k
+        if aim == 0:
+            return target
+        at_end = aim == len(xy) - 1 and bool(np.hypot(*(xy[aim] - target.point)) < cell)
+        return Target(xy[aim], target.stop and at_end, target.inside)
+
+
+def make_guidance(config: GuidanceConfig, ray_angles: Sequence[float], lidar_range: float
+                  ) -> GridGuidance | NoGuidance:
+    if config.mode == "grid":
+        return GridGuidance(config, ray_angles, lidar_range)
+    return NoGuidance()

@@ -1,0 +1,77 @@
+"""Guidance around obstacles (`planner.guidance`): the aim leaves the straight way to a target
+behind a wall for a point in sight along a shortest grid path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner import PlannerConfig, QPPlanner
+from planner.config import GuidanceConfig
+from planner.guidance import _STEPS, BLOCKED, GridGuidance, _dijkstra, _segment_free, _stamp
+from planner.observation import decode
+from planner.targets import Target
+from tests.planner.test_policy import RANGE, make_obs, standalone_layout
+
+
+def wall_scan(layout, x: float, y_lo: float, y_hi: float) -> np.ndarray:
+    """Ranges of a robot at the origin, heading +x, facing the wall x = `x`, y in [y_lo, y_hi]."""
+    ranges = np.full(layout.num_rays, RANGE)
+    for k, theta in enumerate(layout.ray_angles):
+        if math.cos(theta) > 1e-9:
+            r = x / math.cos(theta)
+            if r < RANGE and y_lo <= r * math.sin(theta) <= y_hi:
+                ranges[k] = r
+    return ranges
+
+
+def test_dijkstra_costs_straight_and_diagonal_steps() -> None:
+    cost = np.ones((9, 9))
+    dist, pred = _dijkstra(cost, 4, 4, _STEPS)
+    grid = dist.reshape(9, 9)
+    assert grid[4, 4] == 0.0 and grid[4, 8] == 4.0
+    np.testing.assert_allclose(grid[8, 8], 4 * math.sqrt(2))
+    assert pred[4 * 9 + 5] == 4 * 9 + 4
+
+
+def test_stamp_blocks_within_the_radius_and_segments_see_it() -> None:
+    n, cell = 40, 0.1
+    origin = np.array([-2.0, -2.0])
+    cost = np.ones((n, n))
+    _stamp(cost, origin, cell, np.array([[0.0, 0.0, 0.3]]), 0.2, 0.5, 4.0)
+    assert cost[20, 20] == BLOCKED  # the disc's centre
+    assert cost[20, 24] == BLOCKED  # 0.45 m from the centre: 0.15 m from its edge
+    assert 1.0 < cost[20, 26] < BLOCKED  # 0.65 m: inside the soft margin
+    assert cost[20, 35] == 1.0
+    assert not _segment_free(cost, origin, cell, np.array([-1.5, 0.0]), np.array([1.5, 0.0]))
+    assert _segment_free(cost, origin, cell, np.array([-1.5, 1.5]), np.array([1.5, 1.5]))
+
+
+def test_an_open_way_keeps_the_target() -> None:
+    layout = standalone_layout()
+    ego = decode(make_obs(layout, goal=(3.0, 0.0)), layout)
+    guide = GridGuidance(GuidanceConfig(), layout.ray_angles, layout.lidar_range)
+    target = Target(np.array([2.0, 0.0]), False, ())
+    assert guide(ego, target, np.zeros((0, 3))) is target
+
+
+def test_a_wall_turns_the_aim_towards_its_open_end() -> None:
+    layout = standalone_layout()
+    # a wall 1 m ahead from y = -3 to y = 0.6: the way round is over its upper end
+    ego = decode(make_obs(layout, goal=(3.0, 0.0), lidar=wall_scan(layout, 1.0, -3.0, 0.6)),
+                 layout)
+    guide = GridGuidance(GuidanceConfig(), layout.ray_angles, layout.lidar_range)
+    aim = guide(ego, Target(np.array([2.4, 0.0]), False, ()), np.zeros((0, 3))).point
+    assert aim[1] > 0.6 + ego.radius  # above the wall's end
+    assert np.linalg.norm(aim) <= 2.4 + 1e-9  # no farther along the path than the target
+    # the aim is in sight: the segment to it passes the wall's end with the robot's radius
+    t = np.linspace(0.0, 1.0, 200)[:, None]
+    on_wall_line = (t * aim)[np.abs((t * aim)[:, 0] - 1.0) < 0.05]
+    assert np.all(on_wall_line[:, 1] > 0.6 + ego.radius)
+
+
+def test_the_planner_takes_guidance_from_its_config() -> None:
+    layout = standalone_layout()
+    assert type(QPPlanner("r", layout).guidance).__name__ == "GridGuidance"
+    assert type(QPPlanner("r", layout, PlannerConfig.paper()).guidance).__name__ == "NoGuidance"
