@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 from collections.abc import Mapping
@@ -50,10 +51,12 @@ NOISE_SIGMAS = 8.0
 
 _PROBE_CACHE: dict[Any, tuple[np.ndarray, np.ndarray, float, float]] = {}
 
-COMPILED = os.environ.get("MRENV_COMPILED", "1") != "0"
+COMPILED = (os.environ.get("MRENV_COMPILED", "1") != "0"
+            and importlib.util.find_spec("numba") is not None)
 """Whether new envs run the compiled (numba) step pieces: the lidar kernel (`mrenv.raycast`),
-the ideal link's peer rows, the observation rows and the reward terms (`mrenv.kernels`); the
-environment variable `MRENV_COMPILED=0` selects the numpy code, which gives the same episodes."""
+the observation rows with the ideal link's peer rows, the reward terms, the holonomic dynamics
+and the waypoint distances (`mrenv.kernels`). The environment variable `MRENV_COMPILED=0` (or
+numba missing) selects the numpy code, which gives the same episodes."""
 _OBS_OFFSETS = {"time": 0, "position": 1, "velocity": 3, "acceleration": 5, "heading": 7,
                 "omega": 9, "body": 10, "limits": 14, "waypoints": 18}
 """Where `mrenv.kernels.observation_rows` writes each field (the layout's first fields)."""
