@@ -8,6 +8,7 @@ only its own robot's observation. `make_policy_factory(name, env)` builds one pe
 | `goal_seeking` | `GoalSeekingPolicy`: PD toward the next waypoint, no avoidance (the floor) |
 | `orca` | `ORCAPolicy`: ORCA through pyrvo (RVO2), peers from the link, obstacles from lidar |
 | `ppo` | `SB3Policy` with the committed checkpoint for the env's scenario and robot count |
+| `mappo` | `MappoPolicy`: the committed MAPPO actor (one for every scenario and team size) |
 | `random` | `mrenv.RandomPolicy`: uniform random actions |
 | `qp` | the decentralized QP planner (`planner.make_policies`) |
 """
@@ -19,7 +20,7 @@ from typing import Any
 from baselines.features import EgoFeatures
 from baselines.goal_seeking import GoalSeekingPolicy
 
-POLICY_NAMES = ("goal_seeking", "orca", "ppo", "random", "qp")
+POLICY_NAMES = ("goal_seeking", "orca", "ppo", "mappo", "random", "qp")
 
 
 def __getattr__(name: str) -> Any:
@@ -42,8 +43,8 @@ def __getattr__(name: str) -> Any:
 def make_policy_factory(name: str, env: Any, **options: Any) -> dict[str, Any]:
     """One Policy per agent of `env` (a `mrenv.MultiRobotEnv`) for method `name`.
 
-    `options` go to the policy constructor (`model_path=` for 'ppo', a `PlannerConfig` as
-    `config=` for 'qp').
+    `options` go to the policy constructor (`model_path=` for 'ppo', `checkpoint=` (a folder)
+    for 'mappo', a `PlannerConfig` as `config=` for 'qp').
     """
     agents = list(env.possible_agents)
     if name == "goal_seeking":
@@ -57,6 +58,10 @@ def make_policy_factory(name: str, env: Any, **options: Any) -> dict[str, Any]:
         from baselines.sb3.policy import make_sb3_policies
 
         return make_sb3_policies(env, **options)
+    if name == "mappo":
+        from baselines.mappo.policy import make_mappo_policies
+
+        return make_mappo_policies(env, **options)
     if name == "random":
         from mrenv.rollout import RandomPolicy
 
