@@ -14,8 +14,26 @@ SLOW_TIMEOUT = 1800
 others get pyproject.toml's `timeout`. Generous: the suite runs on shared 2-core machines."""
 
 
+SLOW_BY_DURATION: tuple[str, ...] = (
+    "tests/baselines/test_classical.py::test_orca_two_robot_swap",
+    "tests/baselines/test_classical.py::test_goal_seeking_reaches_goal_alone",
+    "tests/baselines/test_mappo.py::test_loading_imports_no_torch",
+    "tests/mrenv/test_vector_env.py::test_two_workers_bit_identical",
+    "tests/mrenv/test_vector_env.py::test_bit_identical_to_separate_parallel_envs",
+    "tests/integrations/test_torchrl.py::test_rollout_with_robots_leaving_runs_and_resets",
+    "tests/integrations/test_torchrl_vector.py::"
+    "test_rollout_with_partial_resets_matches_separate_envs",
+)
+"""Tests (node ids without parameters) that `pytest --durations=50` found among the slowest and
+that carry no slow marker in their own file: marked slow here, so that `make test-fast` stays
+short. Move the marker into the file when editing it, and drop the line here."""
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """Slow tests without their own `@pytest.mark.timeout` get `SLOW_TIMEOUT`."""
+    """Mark `SLOW_BY_DURATION` slow; slow tests without their own `@pytest.mark.timeout` get
+    `SLOW_TIMEOUT`."""
     for item in items:
+        if item.nodeid.split("[", 1)[0] in SLOW_BY_DURATION:
+            item.add_marker(pytest.mark.slow)
         if item.get_closest_marker("slow") and not item.get_closest_marker("timeout"):
             item.add_marker(pytest.mark.timeout(SLOW_TIMEOUT))

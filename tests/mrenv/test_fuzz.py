@@ -5,7 +5,8 @@ inside the action space). The sampler is the one `benchmarks/fuzz.py` runs 10,00
 
 Hypothesis runs derandomized (the examples follow from the test's source alone): a CI run is
 reproducible and cannot fail on a draw that the previous run did not make; new draws are the
-long benchmark's job (`benchmarks/fuzz.py`, seeded per run)."""
+long benchmark's job (`benchmarks/fuzz.py`, seeded per run). The two hypothesis tests are marked
+slow (about 17 s together): `make test` and CI run them, `make test-fast` leaves them out."""
 
 from __future__ import annotations
 
@@ -61,6 +62,7 @@ class DataChooser:
         return self.data.draw(st.integers(0, 99)) >= 100 - round(100 * p)
 
 
+@pytest.mark.slow
 @FUZZ
 @given(st.data())
 def test_fuzzed_episodes_pass_every_check(data: st.DataObject) -> None:
@@ -68,6 +70,7 @@ def test_fuzzed_episodes_pass_every_check(data: st.DataObject) -> None:
     run_case(case)
 
 
+@pytest.mark.slow
 @FUZZ_PLANNER
 @given(st.data())
 def test_fuzzed_planner_episodes_act_finite_and_inside_the_action_space(

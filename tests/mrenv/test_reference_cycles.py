@@ -19,8 +19,10 @@ from mrenv.world import World
 
 @contextmanager
 def no_automatic_gc() -> Iterator[None]:
-    """Collect what earlier code left, then keep the collector off inside the block."""
-    gc.collect()
+    """Keep the collector off inside the block, after a young-generation collection: what the
+    block allocates stays in generation 0, so `gc.collect(0)` at its end finds every cycle it
+    left, without a full collection's walk over the whole suite's heap."""
+    gc.collect(0)
     gc.disable()
     try:
         yield
@@ -49,7 +51,7 @@ def garbage_of(make: Callable[[], None]) -> int:
     make()
     with no_automatic_gc():
         make()
-        return gc.collect()
+        return gc.collect(0)
 
 
 @pytest.mark.parametrize("scenario", mrenv.scenario_names())
