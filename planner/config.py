@@ -32,6 +32,7 @@ Backend = Literal["proxsuite", "daqp"]
 DeadlockRule = Literal["none", "right_hand"]
 DiffDriveTracker = Literal["mpc", "offset"]
 GuidanceMode = Literal["none", "grid"]
+Slide = Literal["none", "diverging"]
 
 
 def _check_choices(section: Any) -> None:
@@ -158,7 +159,9 @@ class RegionConfig:
     A plane that would cut off the robot (after an overlap of the inflated sizes) is moved to
     pass `overlap_margin` beyond it: with a margin, two robots standing inside each other's
     margins may close in by that much every cycle (measured: 1e-3 m let two still robots creep
-    into contact over 20 s); with 0 they may only part."""
+    into contact over 20 s); with 0 they may only part. `slide='diverging'` (buffered only):
+    the plane of a pair moving apart follows both robots' constant-velocity predictions
+    (`planner.regions.BufferedRegions`)."""
 
     mode: RegionMode = "buffered"
     prediction: Prediction = "constant_acceleration"
@@ -167,6 +170,7 @@ class RegionConfig:
     obstacle_hyperplanes: bool = True
     obstacle_normals: ObstacleNormals = "path"
     overlap_margin: float = 0.0
+    slide: Slide = "diverging"
 
     def __post_init__(self) -> None:
         _check_choices(self)
@@ -336,6 +340,7 @@ _PAPER: dict[str, dict[str, Any]] = {
     "deadlock": {"rule": "none"},
     "guidance": {"mode": "none"},
 }
+# `regions.slide` only acts on buffered regions; the paper's supporting ones ignore it.
 PRESETS = ("best", "paper")
 
 

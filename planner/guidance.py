@@ -120,14 +120,16 @@ def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray
 
 @njit(cache=True)
 def _segment_free(cost: np.ndarray, origin: np.ndarray, cell: float, a: np.ndarray,
-                  b: np.ndarray) -> bool:
-    """No BLOCKED cell on the segment a-b (sampled at half a cell; parts outside the grid are
-    free)."""
+                  b: np.ndarray, skip: float = 0.0) -> bool:
+    """No BLOCKED cell on the segment a-b beyond `skip` m from a (sampled at half a cell;
+    parts outside the grid are free)."""
     n = cost.shape[0]
     length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2)
     m = int(length / (0.5 * cell)) + 1
     for k in range(m + 1):
         f = k / m
+        if f * length < skip:
+            continue
         i = int(math.floor((a[0] + f * (b[0] - a[0]) - origin[0]) / cell))
         j = int(math.floor((a[1] + f * (b[1] - a[1]) - origin[1]) / cell))
         if 0 <= i < n and 0 <= j < n and cost[i, j] >= BLOCKED:
@@ -152,7 +154,7 @@ def _compile() -> None:
     origin = np.zeros(2)
     _stamp(cost, origin, 1.0, np.zeros((1, 3)), 0.5, 1.0, 1.0)
     _dijkstra(cost, 1, 1, _STEPS)
-    _segment_free(cost, origin, 1.0, origin, np.ones(2))
+    _segment_free(cost, origin, 1.0, origin, np.ones(2), 0.0)
 
 
 class GridGuidance:
@@ -236,7 +238,10 @@ class GridGuidance:
         cost = np.ones((n, n))
         r_block = ego.radius + cfg.clearance
         _stamp(cost, origin, cell, discs, r_block, r_block + cfg.margin, cfg.margin_cost)
-        if _segment_free(cost, origin, cell, p, target.point):
+        # what lies within the blocking radius is the regions' business (a robot in a doorway
+        # is already inside its jambs' inflation): only the way beyond it decides
+        skip = r_block + cell
+        if _segment_free(cost, origin, cell, p, target.point, skip):
             return target
         if ego.time - self.path_time >= cfg.period - 1e-6 or len(self.path) < 2:
             self.path = self.search(ego, target, cost, origin)
@@ -250,7 +255,7 @@ class GridGuidance:
         for k in range(1, len(xy)):
             if along[k] > reach:
                 break
-            if _segment_free(cost, origin, cell, p, xy[k]):
+            if _segment_free(cost, origin, cell, p, xy[k], skip):
                 aim = k
         if aim == 0:
             return target

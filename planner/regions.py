@@ -142,17 +142,51 @@ class BufferedRegions(_Hyperplanes):
     """Reciprocal buffered Voronoi cells: both robots' positions now (the peer's extrapolated by
     its message age), one polytope for every sample. Two robots build the same plane with
     opposite normals, so their regions are disjoint although each predicts the other
-    differently."""
+    differently.
+
+    With `slide='diverging'` (ours) the plane of a pair that is moving apart (separation speed
+    at least `SLIDE_SPEED`) follows the pair instead: at each sample time it bisects both
+    robots' constant-velocity predictions. Both robots compute the same two predictions, so the
+    planes stay reciprocal; the predicted distance only grows, so the normal never flips and
+    each robot's own prediction stays inside its half. A robot behind another in a lane may
+    then plan to follow it at its speed instead of up to today's midpoint."""
 
     mode = "buffered"
     _now = np.zeros(1)
+    SLIDE_SPEED = 0.02  # m/s: a decision the two robots might make differently costs at most
+    #                     SLIDE_SPEED * horizon / 2 of the safety margin (0.03 m at 3 s)
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
         pred = self._predict(ego, self._now)
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
-        return Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
+        A, b = np.repeat(A, S, axis=0), np.repeat(b, S, axis=0)
+        if self.cfg.slide == "diverging" and ego.peers.count:
+            self._slide(ego, pred[:, 0], A, b)
+        return Regions(A, b)
+
+    def _slide(self, ego: EgoObservation, now: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
+        """Replace, in place, the peer faces of diverging pairs by the sliding planes."""
+        peers = ego.peers
+        p, v = np.asarray(ego.position, np.float64), np.asarray(ego.velocity, np.float64)
+        gap = now - p  # (K, 2)
+        d0 = np.hypot(gap[:, 0], gap[:, 1])
+        r_sum = peers.radii + ego.radius + self.cfg.safety_margin
+        pv = peers.velocities  # the constant-velocity model
+        apart = np.einsum("ka,ka->k", gap, pv - v)
+        slide = peers.present & (d0 > r_sum) & (apart >= self.SLIDE_SPEED * d0)
+        if not slide.any():
+            return
+        k = np.flatnonzero(slide)
+        own = p + self.ts[:, None] * v  # (S, 2)
+        other = now[k, None, :] + self.ts[None, :, None] * pv[k, None, :]  # (k, S, 2)
+        diff = other - own[None]
+        n = diff / np.hypot(diff[..., 0], diff[..., 1])[..., None]
+        mid = 0.5 * (other + own[None])
+        off = np.einsum("ksa,ksa->ks", n, mid) - 0.5 * r_sum[k, None]
+        A[:, k] = n.transpose(1, 0, 2)
+        b[:, k] = off.T
 
 
 class RegionRows(Protocol):

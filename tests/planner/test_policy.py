@@ -655,3 +655,40 @@ def test_a_planner_leaves_no_reference_cycles(cfg_name: str) -> None:
         assert gc.collect() == 0
     finally:
         gc.enable()
+
+
+def _peer_face(vel_ego, vel_peer, slide: str) -> tuple[np.ndarray, np.ndarray]:
+    """Face 0 of the ego's regions with one peer 1.5 m ahead (+x), as (A (S, 2), b (S,))."""
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, PlannerConfig().replace(regions={"slide": slide}))
+    ego = decode(make_obs(layout, vel=vel_ego, peers=[(1.5, 0.0, *vel_peer)]), layout)
+    regions = planner.regions.build(ego, np.zeros((0, 3)), None)
+    return regions.A[:, 0], regions.b[:, 0]
+
+
+def test_sliding_planes_follow_a_pair_that_moves_apart_and_stay_reciprocal() -> None:
+    """A robot 1.5 m behind another, both at 1 m/s: the static cell stops it at today's
+    midpoint; the sliding plane moves with the pair, 1 m per second of the horizon, and the
+    leader (seeing the follower behind it) builds the mirror plane with the same gap."""
+    A0, b0 = _peer_face((1.0, 0.0), (1.2, 0.0), "none")
+    A1, b1 = _peer_face((1.0, 0.0), (1.2, 0.0), "diverging")
+    np.testing.assert_allclose(A0, [[1.0, 0.0]] * len(A0))
+    np.testing.assert_allclose(b0, b0[0])  # static: one plane for every sample
+    ts = QPPlanner("r", standalone_layout()).ts
+    np.testing.assert_allclose(b1, b0[0] + 1.1 * ts, atol=1e-6)  # the midpoint moves at 1.1
+    # the leader's own face, computed from its side: the mirror plane, the same gap r_sum
+    layout = standalone_layout()
+    leader = QPPlanner("robot_1", layout, PlannerConfig().replace(regions={"slide": "diverging"}))
+    ego = decode(make_obs(layout, pos=(1.5, 0.0), vel=(1.2, 0.0),
+                          peers=[(0.0, 0.0, 1.0, 0.0)]), layout)
+    Al, bl = (x[:, 0] for x in leader.regions.build(ego, np.zeros((0, 3)), None).__dict__
+              .values())
+    np.testing.assert_allclose(Al, -A1, atol=1e-9)
+    r_sum = 0.33 + 0.33 + PlannerConfig().regions.safety_margin
+    np.testing.assert_allclose(-bl - b1, r_sum, atol=1e-6)
+
+
+def test_a_closing_pair_keeps_the_static_cell() -> None:
+    A0, b0 = _peer_face((1.0, 0.0), (-0.5, 0.0), "none")
+    A1, b1 = _peer_face((1.0, 0.0), (-0.5, 0.0), "diverging")
+    np.testing.assert_array_equal(b0, b1)

@@ -32,7 +32,7 @@ def before() -> PlannerConfig:
     """`best` as it was when the runs were recorded (options added since then turned off)."""
     return PlannerConfig.best().replace(
         waypoints={"target": "beyond_horizon"},
-        regions={"obstacle_normals": "position", "overlap_margin": 1e-3},
+        regions={"obstacle_normals": "position", "overlap_margin": 1e-3, "slide": "none"},
         perception={"memory": 0.0},
         deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True},
         guidance={"mode": "none"})
