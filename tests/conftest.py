@@ -19,6 +19,10 @@ SLOW_BY_DURATION: tuple[str, ...] = (
     "tests/baselines/test_classical.py::test_goal_seeking_reaches_goal_alone",
     "tests/baselines/test_mappo.py::test_loading_imports_no_torch",
     "tests/mrenv/test_vector_env.py::test_two_workers_bit_identical",
+    "tests/mrenv/test_vector_env.py::test_without_autoreset_finished_worlds_wait_for_a_masked_reset",
+    "tests/mrenv/test_vector_env.py::test_workers_report_errors_and_close",
+    "tests/planner/test_row_selection.py::test_planner_plans_agree_with_and_without_selection",
+    "tests/planner/test_policy.py::test_a_lone_robot_keeps_its_schedule",
     "tests/mrenv/test_vector_env.py::test_bit_identical_to_separate_parallel_envs",
     "tests/integrations/test_torchrl.py::test_rollout_with_robots_leaving_runs_and_resets",
     "tests/integrations/test_torchrl_vector.py::"
