@@ -10,7 +10,7 @@ episode has its shape removed and its velocity held at zero instead.
 
 **No reference cycles.** Pymunk ties every body, shape and collision handler to itself through a
 cffi handle (the C object's user data) and each handler to its space; a World would therefore
-live until a full garbage collection, and so would the env that holds it (127 objects and more
+live until a full garbage collection, and so would the env that holds it (100-300 objects
 per episode). The contact callbacks are bound methods of a `_ContactRecorder` that holds no
 reference back to the World, so the World is freed by reference counting, and its `close` (run
 by `__del__`, or called directly) takes everything out of the space and drops those handles:
