@@ -19,6 +19,7 @@ the whole world is then freed by reference counting alone (tests/mrenv/test_refe
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -30,6 +31,11 @@ from mrenv.config import RobotSpec
 
 ROBOT = 1
 STATIC = 2
+# pymunk's default slop (0.1 m, a small robot's whole radius) let a pressed robot sink to its
+# centre into a wall (found by benchmarks/fuzz.py); 0.01 also stopped that, but pressing robots
+# then no longer continued bit for bit after pickling (pymunk does not restore every contact
+# cache), 0.03 does both
+COLLISION_SLOP = 0.03
 
 _STATE_FIELDS = (
     pb.BodyFields.ANGLE | pb.BodyFields.POSITION | pb.BodyFields.VELOCITY
@@ -83,6 +89,7 @@ class World:
         self.space = pymunk.Space()
         self.space.gravity = (0.0, 0.0)
         self.space.iterations = 10
+        self.space.collision_slop = COLLISION_SLOP
         self.bodies: list[pymunk.Body] = []
         self.robot_shapes: list[pymunk.Shape] = []
         self.static_shapes: list[pymunk.Shape] = []
@@ -145,6 +152,10 @@ class World:
         self._force_buf.set_float_buf(self._force_arr.reshape(-1))
         self._dd_bodies = [(i, b) for i, (b, s) in enumerate(zip(self.bodies, self.specs))
                            if s.model == "diff_drive"]
+        # the most a diff-drive body's velocity may change in one substep: speeding up plus
+        # turning its velocity; a contact that held it back is not overridden at once
+        self._dd_max_dv = [(s.max_accel + s.max_speed * s.max_omega) * self.substep
+                           for s in self.specs if s.model == "diff_drive"]
         state = self.read_state()
         expected = np.array([[b.position.x, b.position.y] for b in self.bodies])
         if not np.allclose(state[:, 1:3], expected):  # pragma: no cover - guards a pymunk change
@@ -219,7 +230,15 @@ class World:
             for j, (i, body) in enumerate(dd):
                 if self._removed[i]:
                     continue
-                body.velocity = (float(dd_vel[k, j, 0]), float(dd_vel[k, j, 1]))
+                vx, vy = float(dd_vel[k, j, 0]), float(dd_vel[k, j, 1])
+                cx, cy = body.velocity
+                dv = math.hypot(vx - cx, vy - cy)
+                cap = self._dd_max_dv[j]
+                if dv > cap:  # pushing into a wall: setting the velocity outright would push
+                    #            with unlimited force and tunnel a fast robot through it
+                    f = cap / dv
+                    vx, vy = cx + f * (vx - cx), cy + f * (vy - cy)
+                body.velocity = (vx, vy)
                 body.angular_velocity = float(dd_omega[k, j])
             self.space.step(self.substep)
 
@@ -241,6 +260,7 @@ class World:
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
+        self.space.collision_slop = COLLISION_SLOP  # pymunk does not pickle it
         if "_force_arr" in state:
             self._buf = pb.Buffer()
             self._force_buf = pb.Buffer()

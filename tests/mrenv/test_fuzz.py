@@ -152,13 +152,16 @@ def test_an_accepted_nan_action_is_caught(monkeypatch: pytest.MonkeyPatch) -> No
         run_case(_case(bad_rate=1.0))
 
 
-@pytest.mark.xfail(strict=True, reason="known: a differential-drive body's velocity is set at "
-                   "every substep, so contact impulses are discarded and a fast one (2 m/s, "
-                   "radius 0.1 m) drives through walls (docs/decisions.md, 'Fuzzing')")
-def test_a_fast_diff_drive_robot_stays_behind_the_walls() -> None:
+@pytest.mark.parametrize("dt", [0.04, 0.1])
+def test_a_fast_diff_drive_robot_stays_behind_the_walls(dt: float) -> None:
+    """Found by the fuzz run: a diff-drive body's velocity was set outright at every substep
+    (contact impulses discarded) and pymunk's 0.1 m slop let it sink, so a fast one (2 m/s,
+    radius 0.1 m) drove through walls. The velocity change per substep is now capped and the
+    slop is 0.01 m (docs/decisions.md, 'Fuzzing')."""
     robot = {"model": "diff_drive", "shape": "circle", "radius": 0.1, "max_speed": 2.0,
              "max_accel": 8.0, "max_omega": 3.0}
-    env = mrenv.parallel_env("intersection", num_robots=1, robot=robot, max_cycles=200)
+    env = mrenv.parallel_env("intersection", num_robots=1, robot=robot, max_cycles=200, dt=dt,
+                             substeps=round(dt / 0.01))
     env.reset(seed=0)
     walls = env.scenario_spec.walls
     while env.agents:
