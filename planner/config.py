@@ -283,7 +283,7 @@ class GuidanceConfig:
     cell: float = 0.1
     window: float = 4.0
     period: float = 0.2
-    clearance: float = 0.05
+    clearance: float = 0.15
     margin: float = 0.3
     margin_cost: float = 4.0
     memory: float = 5.0
