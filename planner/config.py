@@ -170,7 +170,7 @@ class RegionConfig:
     obstacle_hyperplanes: bool = True
     obstacle_normals: ObstacleNormals = "path"
     overlap_margin: float = 0.0
-    slide: Slide = "diverging"
+    slide: Slide = "none"
 
     def __post_init__(self) -> None:
         _check_choices(self)
