@@ -25,36 +25,15 @@ import numpy as np
 import yaml
 
 from baselines.features import EgoFeatures
+from baselines.sb3.policy import _ACT, read_actor
 from mrenv.observation import ObservationLayout
 
 CHECKPOINT = Path(__file__).with_name("checkpoints") / "mixed"
 """The committed checkpoint folder."""
-_ACT = {"Tanh": np.tanh, "ReLU": lambda x: np.maximum(x, 0.0), "Identity": lambda x: x}
 
 
 class ChecksumError(ValueError):
     """A checkpoint file whose sha256 differs from its `checksums.json` (or no manifest)."""
-
-
-def read_actor(npz: str | Path) -> list[tuple[np.ndarray, np.ndarray, str]]:
-    """The layers (w, b, activation) of an `actor.npz` (`w<k>`, `b<k>`, `act<k>`), read
-    without unpickling; ValueError when it is not a chain of matching layers."""
-    npz = Path(npz)
-    try:
-        with np.load(npz, allow_pickle=False) as data:
-            n = sum(1 for k in data.files if k.startswith("w"))
-            layers = [(np.asarray(data[f"w{k}"], dtype=np.float64),
-                       np.asarray(data[f"b{k}"], dtype=np.float64), str(data[f"act{k}"]))
-                      for k in range(n)]
-    except Exception as exc:  # noqa: BLE001 - damaged file, object arrays, missing entries
-        raise ValueError(f"{npz}: not a readable actor.npz ({type(exc).__name__}: {exc})") from exc
-    if not layers:
-        raise ValueError(f"{npz}: holds no layers")
-    for k, (w, b, fn) in enumerate(layers):
-        if fn not in _ACT or w.ndim != 2 or b.shape != (w.shape[0],) or (
-                k and w.shape[1] != layers[k - 1][0].shape[0]):
-            raise ValueError(f"{npz}: layer {k} is not a {list(_ACT)} layer of matching shape")
-    return layers
 
 
 def _sha256(path: Path) -> str:

@@ -247,23 +247,36 @@ def _read_config(p: Path) -> dict:
     return (yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None) or {}
 
 
-def _read_actor(npz: Path) -> tuple[str, list[tuple[np.ndarray, np.ndarray, str]]]:
-    """The zip sha256 an `actor.npz` was exported from, and its layers (no unpickling)."""
+def read_actor(npz: str | Path) -> list[tuple[np.ndarray, np.ndarray, str]]:
+    """The layers (w, b, activation) of an `actor.npz` (`w<k>`, `b<k>`, `act<k>`), read
+    without unpickling; ValueError when it is not a chain of matching layers. The PPO and
+    MAPPO checkpoints share this format."""
+    npz = Path(npz)
     try:
         with np.load(npz, allow_pickle=False) as data:
             n = sum(1 for k in data.files if k.startswith("w"))
             layers = [(np.asarray(data[f"w{k}"], dtype=np.float64),
                        np.asarray(data[f"b{k}"], dtype=np.float64), str(data[f"act{k}"]))
                       for k in range(n)]
-            tag = str(data["sha256"])
     except Exception as exc:  # noqa: BLE001 - a damaged file, object arrays, missing entries
         raise ValueError(f"{npz}: not a readable actor.npz ({type(exc).__name__}: {exc})") from exc
+    if not layers:
+        raise ValueError(f"{npz}: holds no layers")
     for k, (w, b, fn) in enumerate(layers):
         if fn not in _ACT or w.ndim != 2 or b.shape != (w.shape[0],) or (
                 k and w.shape[1] != layers[k - 1][0].shape[0]):
             raise ValueError(f"{npz}: layer {k} is not a {list(_ACT)} layer of matching shape")
-    if not layers:
-        raise ValueError(f"{npz}: holds no layers")
+    return layers
+
+
+def _read_actor(npz: Path) -> tuple[str, list[tuple[np.ndarray, np.ndarray, str]]]:
+    """The zip sha256 an `actor.npz` was exported from, and its layers (no unpickling)."""
+    layers = read_actor(npz)
+    try:
+        with np.load(npz, allow_pickle=False) as data:
+            tag = str(data["sha256"])
+    except Exception as exc:  # noqa: BLE001 - no tag
+        raise ValueError(f"{npz}: not a readable actor.npz ({type(exc).__name__}: {exc})") from exc
     return tag, layers
 
 
