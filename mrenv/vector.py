@@ -218,6 +218,18 @@ class VectorEnv:
         pass
 
 
+def _action_array(actions: Any, shape: tuple[int, int, int]) -> np.ndarray:
+    """`actions` as a float64 array of `shape` (num_envs, num_robots, 2), else ActionError."""
+    try:
+        a = np.asarray(actions, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ActionError(f"actions are not numeric: {type(actions).__name__}") from exc
+    if a.shape != shape:
+        raise ActionError(f"actions have shape {a.shape}; expected (num_envs, num_robots, 2)"
+                          f" = {shape}")
+    return a
+
+
 class MultiRobotVectorEnv(VectorEnv):
     """K worlds of one scenario in this process, stepped with arrays (the module docstring).
 
@@ -499,14 +511,7 @@ class MultiRobotVectorEnv(VectorEnv):
 
     # --- step -----------------------------------------------------------------------------------
     def _check_actions(self, actions: Any) -> np.ndarray:
-        shape = (self.num_envs, self.num_robots, 2)
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ActionError(f"actions are not numeric: {type(actions).__name__}") from exc
-        if a.shape != shape:
-            raise ActionError(f"actions have shape {a.shape}; expected (num_envs, num_robots, 2)"
-                              f" = {shape}")
+        a = _action_array(actions, (self.num_envs, self.num_robots, 2))
         act = self._active
         if act.all() and np.isfinite(a).all():  # the common case: four numpy calls
             return np.clip(a, -1.0, 1.0)
@@ -959,14 +964,7 @@ class ProcessVectorEnv(VectorEnv):
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, np.ndarray]]:
         """As `MultiRobotVectorEnv.step`; every worker steps its block at the same time."""
-        shape = (self.num_envs, self.num_robots, 2)
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ActionError(f"actions are not numeric: {type(actions).__name__}") from exc
-        if a.shape != shape:
-            raise ActionError(f"actions have shape {a.shape}; expected (num_envs, num_robots, 2)"
-                              f" = {shape}")
+        a = _action_array(actions, (self.num_envs, self.num_robots, 2))
         for b, conn in enumerate(self._conns):
             conn.send(("step", a[self._bounds[b]:self._bounds[b + 1]]))
         results, error = [], None
