@@ -27,6 +27,7 @@ from numba import njit
 
 from planner.config import GuidanceConfig
 from planner.observation import EgoObservation
+from planner.obstacles import scan_pose
 from planner.targets import Target
 
 BLOCKED = 1e3  # cost of a cell within the robot's radius + clearance of a return
@@ -186,8 +187,8 @@ class GridGuidance:
         one per cell. The circles cover what the returns miss: a tree's flanks, seen at a
         grazing angle, return few rays."""
         hit = ego.lidar < self.lidar_range - 1e-6
-        scan_p = ego.position - ego.velocity * ego.lidar_age
-        theta = ego.heading - ego.omega * ego.lidar_age + self.ray_angles[hit]
+        scan_p, scan_heading = scan_pose(ego)
+        theta = scan_heading + self.ray_angles[hit]
         r = ego.lidar[hit].astype(np.float64)
         pts = scan_p + r[:, None] * np.column_stack((np.cos(theta), np.sin(theta)))
         peers = ego.peers

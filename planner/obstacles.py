@@ -16,6 +16,15 @@ from planner.observation import EgoObservation
 from planner.perception import scan_to_circles
 
 
+def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
+    """Where the robot was when its scan was taken: extrapolated back over `lidar_age` with
+    the current velocity and yaw rate (the current pose for a fresh scan)."""
+    age = ego.lidar_age
+    if age > 0.0:
+        return ego.position - ego.velocity * age, ego.heading - ego.omega * age
+    return ego.position, ego.heading
+
+
 class CircleMemory:
     """Circles the scan no longer shows, kept for `memory` s (`PerceptionConfig`)."""
 
@@ -87,11 +96,7 @@ class LidarObstacles:
 
     def _scan(self, ego: EgoObservation) -> np.ndarray:
         cfg, peers = self.cfg, ego.peers
-        scan_p, scan_heading = ego.position, ego.heading
-        age = ego.lidar_age
-        if age > 0.0:
-            scan_p = ego.position - ego.velocity * age
-            scan_heading = ego.heading - ego.omega * age
+        scan_p, scan_heading = scan_pose(ego)
         centers, radii = scan_to_circles(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
