@@ -32,7 +32,7 @@ Backend = Literal["proxsuite", "daqp"]
 DeadlockRule = Literal["none", "right_hand"]
 DiffDriveTracker = Literal["mpc", "offset"]
 GuidanceMode = Literal["none", "grid"]
-Slide = Literal["none", "diverging"]
+Slide = Literal["none", "diverging", "predicted"]
 
 
 def _check_choices(section: Any) -> None:

@@ -53,7 +53,7 @@ class PlanStats:
     """Numbers of one planning cycle, from the stages' records."""
 
     status: str = "none"  # the last QP solve's `QPStatus` value
-    fallback: str = "none"  # the ladder's rung: 'none', 'previous', 'relaxed' or 'brake'
+    fallback: str = "none"  # the ladder's rung: 'none', 'static', 'previous', 'relaxed', 'brake'
     iterations: int = 0  # summed over the cycle's solves
     solve_time_s: float = 0.0
     total_time_s: float = 0.0
@@ -183,7 +183,7 @@ class QPPlanner:
         solution = self.ladder.solve(qp, ego, regions, prev,
                                      last[0] if last is not None else None, deadline)
         coeffs = solution.coeffs
-        if coeffs is not None and solution.fallback in ("none", "relaxed"):
+        if coeffs is not None and solution.fallback in ("none", "static", "relaxed"):
             self.last_accepted = (ego.time, coeffs)
         t_track = time.perf_counter()
         if coeffs is not None:

@@ -25,10 +25,12 @@ from planner.safe_region import face_count, path_anchors, safe_polytopes, segmen
 @dataclass(frozen=True)
 class Regions:
     """`A` (S, F, 2), `b` (S, F): sample k's polytope is {x : A[k] x <= b[k]} (padding faces
-    have A = 0, b = inf)."""
+    have A = 0, b = inf). `static`: with sliding planes, the same regions with every plane
+    held where it is now (the fallback ladder's 'static' rung), else None."""
 
     A: np.ndarray
     b: np.ndarray
+    static: Regions | None = None
 
 
 class RegionBuilder(Protocol):
@@ -155,6 +157,7 @@ class BufferedRegions(_Hyperplanes):
     _now = np.zeros(1)
     SLIDE_SPEED = 0.02  # m/s: a decision the two robots might make differently costs at most
     #                     SLIDE_SPEED * horizon / 2 of the safety margin (0.03 m at 3 s)
+    SLIDE_RAMP = 0.25  # m: predicted closest free gap from which a plane slides fully
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
@@ -162,31 +165,57 @@ class BufferedRegions(_Hyperplanes):
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
         A, b = np.repeat(A, S, axis=0), np.repeat(b, S, axis=0)
-        if self.cfg.slide == "diverging" and ego.peers.count:
-            self._slide(ego, pred[:, 0], A, b)
+        if self.cfg.slide != "none" and ego.peers.count:
+            static = Regions(A, b)
+            A, b = A.copy(), b.copy()
+            if self._slide(ego, pred[:, 0], A, b):
+                return Regions(A, b, static)
         return Regions(A, b)
 
-    def _slide(self, ego: EgoObservation, now: np.ndarray, A: np.ndarray, b: np.ndarray) -> None:
-        """Replace, in place, the peer faces of diverging pairs by the sliding planes."""
+    def _slide(self, ego: EgoObservation, now: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
+        """Replace, in place, the peer faces of sliding pairs by the sliding planes (False if
+        there are none): at sample time t_k each bisects both robots' constant-velocity
+        predictions at w t_k, with w the pair's `_slide_weights` (0: the static plane)."""
         peers = ego.peers
         p, v = np.asarray(ego.position, np.float64), np.asarray(ego.velocity, np.float64)
         gap = now - p  # (K, 2)
-        d0 = np.hypot(gap[:, 0], gap[:, 1])
         r_sum = peers.radii + ego.radius + self.cfg.safety_margin
         pv = peers.velocities  # the constant-velocity model
-        apart = np.einsum("ka,ka->k", gap, pv - v)
-        slide = peers.present & (d0 > r_sum) & (apart >= self.SLIDE_SPEED * d0)
-        if not slide.any():
-            return
-        k = np.flatnonzero(slide)
-        own = p + self.ts[:, None] * v  # (S, 2)
-        other = now[k, None, :] + self.ts[None, :, None] * pv[k, None, :]  # (k, S, 2)
-        diff = other - own[None]
+        w = self._slide_weights(gap, pv - v, r_sum) * peers.present
+        k = np.flatnonzero(w > 0.0)
+        if not len(k):
+            return False
+        tau = w[k, None] * self.ts[None, :]  # (k, S)
+        own = p + tau[..., None] * v  # (k, S, 2)
+        other = now[k, None, :] + tau[..., None] * pv[k, None, :]
+        diff = other - own
         n = diff / np.hypot(diff[..., 0], diff[..., 1])[..., None]
-        mid = 0.5 * (other + own[None])
+        mid = 0.5 * (other + own)
         off = np.einsum("ksa,ksa->ks", n, mid) - 0.5 * r_sum[k, None]
         A[:, k] = n.transpose(1, 0, 2)
         b[:, k] = off.T
+        return True
+
+    def _slide_weights(self, gap: np.ndarray, dv: np.ndarray, r_sum: np.ndarray) -> np.ndarray:
+        """Per peer, how far (0..1) its plane slides. 'diverging': 1 for a pair moving apart
+        (separation speed >= `SLIDE_SPEED`), else 0. 'predicted': the free gap c the two
+        constant-velocity predictions keep at their closest approach within the horizon, as
+        min(c / `SLIDE_RAMP`, 1), 0 when they would touch: the plane moves continuously from
+        the static one to the fully sliding one as a pair's encounter becomes a clear pass.
+        Both robots compute the same weight from the same two states (the closest approach
+        is symmetric), so the planes stay reciprocal. For w > 0 the predicted distance over
+        [0, w T] never drops below r_sum, so the normals are defined and never flip, and each
+        robot's own prediction at w t_k stays inside its half."""
+        d0 = np.hypot(gap[:, 0], gap[:, 1])
+        if self.cfg.slide == "diverging":
+            apart = np.einsum("ka,ka->k", gap, dv)
+            return ((d0 > r_sum) & (apart >= self.SLIDE_SPEED * d0)).astype(np.float64)
+        dv2 = np.einsum("ka,ka->k", dv, dv)
+        t_c = np.clip(-np.einsum("ka,ka->k", gap, dv) / np.maximum(dv2, 1e-12), 0.0,
+                      self.ts[-1])
+        closest = gap + t_c[:, None] * dv
+        c = np.hypot(closest[:, 0], closest[:, 1]) - r_sum
+        return np.clip(c / self.SLIDE_RAMP, 0.0, 1.0)
 
 
 class RegionRows(Protocol):

@@ -5,7 +5,9 @@ they solve in the null space of the equality rows (`NullSpace`) and hand back co
 `FullRowsSolver` passes every row to the backend; `SelectedRowsSolver` starts from the rows that
 can be active at the previous plan and adds violated ones (exact, `planner.row_selection`).
 
-The ladder (`FallbackLadder`): the QP's solution; else the previous plan for at most
+The ladder (`FallbackLadder`): the QP's solution; else, when the regions have sliding planes,
+the QP on the static ones (a robot its followers' planes would push into a wall or a leader
+gives way instead of braking); else the previous plan for at most
 `hold_time` (with `check_previous` only while it still lies in this cycle's regions); else the QP
 with relaxed derivative limits (the paper's two steps); else none — the tracker brakes (ours).
 """
@@ -27,7 +29,7 @@ from planner.qp import QPResult, QPStatus, make_backend
 from planner.regions import Regions
 from planner.row_selection import RowSelectingSolver
 
-Fallback = Literal["none", "previous", "relaxed", "brake"]
+Fallback = Literal["none", "static", "previous", "relaxed", "brake"]
 
 
 @dataclass(frozen=True)
@@ -153,19 +155,31 @@ class FallbackLadder:
             deadline.note(SOLVER_LIMIT)
         if first.coeffs is not None:
             return Solution(first.coeffs, "none", (first,))
+        attempts: tuple[SolveRecord, ...] = (first,)
+        if regions.static is not None and deadline.for_solve() >= first_cost:
+            regions = regions.static
+            qp = self.builder.with_regions(qp, ego, regions)
+            t0 = time.perf_counter()
+            static = self.solver.solve(qp, prev, deadline.for_solve())
+            first_cost = time.perf_counter() - t0
+            if static.result.status is QPStatus.TIME_LIMIT:
+                deadline.note(SOLVER_LIMIT)
+            if static.coeffs is not None:
+                return Solution(static.coeffs, "static", (first, static))
+            attempts = (first, static)
         # observation times are float32, hence the 1e-4 s slack on hold_time
         if prev is not None and prev_time is not None and \
                 ego.time - prev_time <= self.cfg.hold_time + 1e-4 and \
                 (not self.check_previous or self.inside(prev, regions)):
-            return Solution(prev, "previous", (first,))
+            return Solution(prev, "previous", attempts)
         if deadline.for_solve() < first_cost:
             deadline.note(RELAXED_SKIPPED)
-            return Solution(None, "brake", (first,))
+            return Solution(None, "brake", attempts)
         relaxed = self.solver.solve(
             self.builder.relaxed(qp, ego, regions, self.cfg.relax_factor), prev,
             deadline.for_solve())
         if relaxed.result.status is QPStatus.TIME_LIMIT:
             deadline.note(SOLVER_LIMIT)
         if relaxed.coeffs is not None:
-            return Solution(relaxed.coeffs, "relaxed", (first, relaxed))
-        return Solution(None, "brake", (first, relaxed))
+            return Solution(relaxed.coeffs, "relaxed", attempts + (relaxed,))
+        return Solution(None, "brake", attempts + (relaxed,))

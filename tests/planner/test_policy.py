@@ -681,8 +681,8 @@ def test_sliding_planes_follow_a_pair_that_moves_apart_and_stay_reciprocal() -> 
     leader = QPPlanner("robot_1", layout, PlannerConfig().replace(regions={"slide": "diverging"}))
     ego = decode(make_obs(layout, pos=(1.5, 0.0), vel=(1.2, 0.0),
                           peers=[(0.0, 0.0, 1.0, 0.0)]), layout)
-    Al, bl = (x[:, 0] for x in leader.regions.build(ego, np.zeros((0, 3)), None).__dict__
-              .values())
+    lead = leader.regions.build(ego, np.zeros((0, 3)), None)
+    Al, bl = lead.A[:, 0], lead.b[:, 0]
     np.testing.assert_allclose(Al, -A1, atol=1e-9)
     r_sum = 0.33 + 0.33 + PlannerConfig().regions.safety_margin
     np.testing.assert_allclose(-bl - b1, r_sum, atol=1e-6)
