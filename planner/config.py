@@ -32,7 +32,7 @@ Backend = Literal["proxsuite", "daqp"]
 DeadlockRule = Literal["none", "right_hand"]
 DiffDriveTracker = Literal["mpc", "offset"]
 GuidanceMode = Literal["none", "grid"]
-Slide = Literal["none", "diverging", "predicted"]
+Slide = Literal["none", "diverging", "predicted", "priority"]
 
 
 def _check_choices(section: Any) -> None:
@@ -170,7 +170,7 @@ class RegionConfig:
     obstacle_hyperplanes: bool = True
     obstacle_normals: ObstacleNormals = "path"
     overlap_margin: float = 0.0
-    slide: Slide = "none"
+    slide: Slide = "priority"
 
     def __post_init__(self) -> None:
         _check_choices(self)

@@ -155,9 +155,10 @@ class BufferedRegions(_Hyperplanes):
 
     mode = "buffered"
     _now = np.zeros(1)
+    slide = "none"  # set from the config by `make_regions` (the sample rows only)
     SLIDE_SPEED = 0.02  # m/s: a decision the two robots might make differently costs at most
     #                     SLIDE_SPEED * horizon / 2 of the safety margin (0.03 m at 3 s)
-    SLIDE_RAMP = 0.25  # m: predicted closest free gap from which a plane slides fully
+    SLIDE_RAMP = 0.1  # m: predicted closest free gap from which a plane slides fully
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
@@ -165,7 +166,7 @@ class BufferedRegions(_Hyperplanes):
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
         A, b = np.repeat(A, S, axis=0), np.repeat(b, S, axis=0)
-        if self.cfg.slide != "none" and ego.peers.count:
+        if self.slide != "none" and ego.peers.count:
             static = Regions(A, b)
             A, b = A.copy(), b.copy()
             if self._slide(ego, pred[:, 0], A, b):
@@ -181,13 +182,12 @@ class BufferedRegions(_Hyperplanes):
         gap = now - p  # (K, 2)
         r_sum = peers.radii + ego.radius + self.cfg.safety_margin
         pv = peers.velocities  # the constant-velocity model
-        w = self._slide_weights(gap, pv - v, r_sum) * peers.present
-        k = np.flatnonzero(w > 0.0)
+        w_own, w_peer = self._slide_weights(gap, v, pv, r_sum)
+        k = np.flatnonzero(peers.present & ((w_own > 0.0) | (w_peer > 0.0)))
         if not len(k):
             return False
-        tau = w[k, None] * self.ts[None, :]  # (k, S)
-        own = p + tau[..., None] * v  # (k, S, 2)
-        other = now[k, None, :] + tau[..., None] * pv[k, None, :]
+        own = p + (w_own[k, None] * self.ts)[..., None] * v  # (k, S, 2)
+        other = now[k, None, :] + (w_peer[k, None] * self.ts)[..., None] * pv[k, None, :]
         diff = other - own
         n = diff / np.hypot(diff[..., 0], diff[..., 1])[..., None]
         mid = 0.5 * (other + own)
@@ -196,26 +196,55 @@ class BufferedRegions(_Hyperplanes):
         b[:, k] = off.T
         return True
 
-    def _slide_weights(self, gap: np.ndarray, dv: np.ndarray, r_sum: np.ndarray) -> np.ndarray:
-        """Per peer, how far (0..1) its plane slides. 'diverging': 1 for a pair moving apart
-        (separation speed >= `SLIDE_SPEED`), else 0. 'predicted': the free gap c the two
-        constant-velocity predictions keep at their closest approach within the horizon, as
-        min(c / `SLIDE_RAMP`, 1), 0 when they would touch: the plane moves continuously from
-        the static one to the fully sliding one as a pair's encounter becomes a clear pass.
-        Both robots compute the same weight from the same two states (the closest approach
-        is symmetric), so the planes stay reciprocal. For w > 0 the predicted distance over
-        [0, w T] never drops below r_sum, so the normals are defined and never flip, and each
-        robot's own prediction at w t_k stays inside its half."""
+    def _slide_weights(self, gap: np.ndarray, v: np.ndarray, pv: np.ndarray,
+                       r_sum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per peer, how far (0..1) the ego's and the peer's predictions slide the plane.
+
+        'diverging': both 1 for a pair moving apart (separation speed >= `SLIDE_SPEED`), else
+        0. 'predicted': both min(c / `SLIDE_RAMP`, 1), c the free gap the two constant-velocity
+        predictions keep at their closest approach within the horizon (0 when they would
+        touch): the plane moves continuously from the static one to the fully sliding one as a
+        pair's encounter becomes a clear pass. 'priority' adds, for a pair that would not pass
+        clear, right of way to the robot whose own prediction passes farther from where the
+        other is now (the one nearer the crossing): its prediction slides the plane while the
+        other's is held, so the other waits. It is used only where the two weighted
+        predictions keep r_sum apart at every sample.
+
+        Both robots compute the same weights from the same two states (every quantity is
+        symmetric under swapping them), so the planes stay reciprocal. With the predictions
+        r_sum apart the normals are defined and never flip, and each robot's own weighted
+        prediction stays inside its half."""
         d0 = np.hypot(gap[:, 0], gap[:, 1])
-        if self.cfg.slide == "diverging":
+        dv = pv - v
+        if self.slide == "diverging":
             apart = np.einsum("ka,ka->k", gap, dv)
-            return ((d0 > r_sum) & (apart >= self.SLIDE_SPEED * d0)).astype(np.float64)
-        dv2 = np.einsum("ka,ka->k", dv, dv)
-        t_c = np.clip(-np.einsum("ka,ka->k", gap, dv) / np.maximum(dv2, 1e-12), 0.0,
-                      self.ts[-1])
-        closest = gap + t_c[:, None] * dv
-        c = np.hypot(closest[:, 0], closest[:, 1]) - r_sum
-        return np.clip(c / self.SLIDE_RAMP, 0.0, 1.0)
+            w = ((d0 > r_sum) & (apart >= self.SLIDE_SPEED * d0)).astype(np.float64)
+            return w, w
+        T = self.ts[-1]
+        w = np.clip(_closest_gap(gap, dv, r_sum, T) / self.SLIDE_RAMP, 0.0, 1.0)
+        if self.slide != "priority":
+            return w, w
+        c_own = _closest_gap(gap, -v, r_sum, T)  # the ego's prediction past the peer now
+        c_peer = _closest_gap(gap, pv, r_sum, T)
+        lead = np.clip((c_own - c_peer) / self.SLIDE_RAMP, -1.0, 1.0)
+        w_own = np.maximum(w, np.clip(c_own / self.SLIDE_RAMP, 0.0, 1.0) * np.maximum(lead, 0.0))
+        w_peer = np.maximum(w, np.clip(c_peer / self.SLIDE_RAMP, 0.0, 1.0)
+                            * np.maximum(-lead, 0.0))
+        # keep the right of way only where the weighted predictions stay r_sum apart
+        rel = gap[:, None, :] + self.ts[None, :, None] * (
+            w_peer[:, None, None] * pv[:, None, :] - w_own[:, None, None] * v[None, None, :])
+        clear = np.hypot(rel[..., 0], rel[..., 1]).min(axis=1) >= r_sum
+        return np.where(clear, w_own, w), np.where(clear, w_peer, w)
+
+
+def _closest_gap(gap: np.ndarray, dv: np.ndarray, r_sum: np.ndarray, T: float) -> np.ndarray:
+    """Free gap (distance - r_sum) at the closest approach within [0, T] of two points
+    `gap (K, 2)` apart whose difference moves at `dv (K, 2)` (or (2,))."""
+    dv = np.broadcast_to(dv, gap.shape)
+    dv2 = np.einsum("ka,ka->k", dv, dv)
+    t_c = np.clip(-np.einsum("ka,ka->k", gap, dv) / np.maximum(dv2, 1e-12), 0.0, T)
+    closest = gap + t_c[:, None] * dv
+    return np.hypot(closest[:, 0], closest[:, 1]) - r_sum
 
 
 class RegionRows(Protocol):
@@ -259,6 +288,8 @@ def make_regions(config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray, m
     builder: RegionBuilder
     if config.mode == "buffered":
         builder = BufferedRegions(config, basis, ts, max_peers, max_circles)
+        # control-point rows need one polytope per segment: the sliding planes move per sample
+        builder.slide = "none" if on_control_points else config.slide
     elif on_control_points:
         builder = SweptSegmentRegions(config, basis, ts, max_peers, max_circles)
     else:
