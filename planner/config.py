@@ -159,9 +159,11 @@ class RegionConfig:
     A plane that would cut off the robot (after an overlap of the inflated sizes) is moved to
     pass `overlap_margin` beyond it: with a margin, two robots standing inside each other's
     margins may close in by that much every cycle (measured: 1e-3 m let two still robots creep
-    into contact over 20 s); with 0 they may only part. `slide='diverging'` (buffered only):
-    the plane of a pair moving apart follows both robots' constant-velocity predictions
-    (`planner.regions.BufferedRegions`)."""
+    into contact over 20 s); with 0 they may only part. `slide` (buffered regions on the
+    sample rows only): the plane of a pair follows both robots' constant-velocity predictions
+    over the horizon instead of holding today's midpoint — 'diverging' for pairs moving apart,
+    'predicted' for every pair whose predictions pass clear, 'priority' (best) also giving
+    right of way at a crossing to the robot nearer it (`planner.regions.BufferedRegions`)."""
 
     mode: RegionMode = "buffered"
     prediction: Prediction = "constant_acceleration"

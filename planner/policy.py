@@ -201,7 +201,8 @@ class QPPlanner:
         self.last_plan = Plan(t0=ego.time,
                               coeffs=coeffs if coeffs is not None else np.zeros(self.nv),
                               times=times, positions=positions,
-                              polytopes=(regions.A, regions.b), circles=circles, stats=stats)
+                              polytopes=(solution.regions.A, solution.regions.b), circles=circles,
+                              stats=stats)
         if not np.isfinite(action).all():  # never hand the env a NaN
             action = brake(ego, self.dt)[0]
         if not np.isfinite(action).all():

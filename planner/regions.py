@@ -146,12 +146,15 @@ class BufferedRegions(_Hyperplanes):
     opposite normals, so their regions are disjoint although each predicts the other
     differently.
 
-    With `slide='diverging'` (ours) the plane of a pair that is moving apart (separation speed
-    at least `SLIDE_SPEED`) follows the pair instead: at each sample time it bisects both
-    robots' constant-velocity predictions. Both robots compute the same two predictions, so the
-    planes stay reciprocal; the predicted distance only grows, so the normal never flips and
-    each robot's own prediction stays inside its half. A robot behind another in a lane may
-    then plan to follow it at its speed instead of up to today's midpoint."""
+    Sliding planes (`slide`, ours): a static cell holds a robot 1 m behind another in a lane to
+    today's midpoint for the whole horizon, although the leader drives away at the same speed.
+    With sliding, the plane of a pair at sample time t_k bisects both robots' constant-velocity
+    predictions instead, each advanced by its weight times t_k (`_slide_weights`): 'diverging'
+    slides pairs moving apart, 'predicted' every pair whose predictions pass clear, 'priority'
+    also gives right of way in a crossing. Both robots compute the same two predictions and
+    weights, so the planes stay reciprocal. The regions then keep the static cells beside them
+    (`Regions.static`) for the fallback ladder: a robot whose sliding region is empty (its
+    followers' planes push it into a wall) re-plans on the static cells."""
 
     mode = "buffered"
     _now = np.zeros(1)
@@ -175,8 +178,9 @@ class BufferedRegions(_Hyperplanes):
 
     def _slide(self, ego: EgoObservation, now: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
         """Replace, in place, the peer faces of sliding pairs by the sliding planes (False if
-        there are none): at sample time t_k each bisects both robots' constant-velocity
-        predictions at w t_k, with w the pair's `_slide_weights` (0: the static plane)."""
+        there are none): at sample time t_k each bisects the ego's constant-velocity prediction
+        at w_own t_k and the peer's at w_peer t_k (`_slide_weights`; both 0: the static
+        plane)."""
         peers = ego.peers
         p, v = np.asarray(ego.position, np.float64), np.asarray(ego.velocity, np.float64)
         gap = now - p  # (K, 2)

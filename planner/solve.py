@@ -123,11 +123,13 @@ def make_solver(config: SolverConfig, nullspace: NullSpace, num_rows: int) -> Tr
 
 @dataclass(frozen=True)
 class Solution:
-    """The ladder's outcome: coefficients (None: brake), the rung and every backend call."""
+    """The ladder's outcome: coefficients (None: brake), the rung, every backend call and the
+    regions of the last rung tried (the static ones from the 'static' rung on)."""
 
     coeffs: np.ndarray | None
     fallback: Fallback
     attempts: tuple[SolveRecord, ...]
+    regions: Regions
 
 
 class FallbackLadder:
@@ -154,7 +156,7 @@ class FallbackLadder:
         if first.result.status is QPStatus.TIME_LIMIT:
             deadline.note(SOLVER_LIMIT)
         if first.coeffs is not None:
-            return Solution(first.coeffs, "none", (first,))
+            return Solution(first.coeffs, "none", (first,), regions)
         attempts: tuple[SolveRecord, ...] = (first,)
         if regions.static is not None and deadline.for_solve() >= first_cost:
             regions = regions.static
@@ -165,21 +167,21 @@ class FallbackLadder:
             if static.result.status is QPStatus.TIME_LIMIT:
                 deadline.note(SOLVER_LIMIT)
             if static.coeffs is not None:
-                return Solution(static.coeffs, "static", (first, static))
+                return Solution(static.coeffs, "static", (first, static), regions)
             attempts = (first, static)
         # observation times are float32, hence the 1e-4 s slack on hold_time
         if prev is not None and prev_time is not None and \
                 ego.time - prev_time <= self.cfg.hold_time + 1e-4 and \
                 (not self.check_previous or self.inside(prev, regions)):
-            return Solution(prev, "previous", attempts)
+            return Solution(prev, "previous", attempts, regions)
         if deadline.for_solve() < first_cost:
             deadline.note(RELAXED_SKIPPED)
-            return Solution(None, "brake", attempts)
+            return Solution(None, "brake", attempts, regions)
         relaxed = self.solver.solve(
             self.builder.relaxed(qp, ego, regions, self.cfg.relax_factor), prev,
             deadline.for_solve())
         if relaxed.result.status is QPStatus.TIME_LIMIT:
             deadline.note(SOLVER_LIMIT)
         if relaxed.coeffs is not None:
-            return Solution(relaxed.coeffs, "relaxed", attempts + (relaxed,))
-        return Solution(None, "brake", attempts + (relaxed,))
+            return Solution(relaxed.coeffs, "relaxed", attempts + (relaxed,), regions)
+        return Solution(None, "brake", attempts + (relaxed,), regions)

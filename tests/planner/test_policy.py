@@ -657,13 +657,19 @@ def test_a_planner_leaves_no_reference_cycles(cfg_name: str) -> None:
         gc.enable()
 
 
-def _peer_face(vel_ego, vel_peer, slide: str) -> tuple[np.ndarray, np.ndarray]:
-    """Face 0 of the ego's regions with one peer 1.5 m ahead (+x), as (A (S, 2), b (S,))."""
+def _peer_face(vel_ego, vel_peer, slide: str, pos_ego=(0.0, 0.0),
+               pos_peer=(1.5, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Face 0 of the ego's regions with one peer (1.5 m ahead, +x, by default), as
+    (A (S, 2), b (S,))."""
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, PlannerConfig().replace(regions={"slide": slide}))
-    ego = decode(make_obs(layout, vel=vel_ego, peers=[(1.5, 0.0, *vel_peer)]), layout)
+    ego = decode(make_obs(layout, pos=pos_ego, vel=vel_ego, peers=[(*pos_peer, *vel_peer)]),
+                 layout)
     regions = planner.regions.build(ego, np.zeros((0, 3)), None)
     return regions.A[:, 0], regions.b[:, 0]
+
+
+R_SUM = 0.33 + 0.33 + PlannerConfig().regions.safety_margin  # two Fireflies, inflated
 
 
 def test_sliding_planes_follow_a_pair_that_moves_apart_and_stay_reciprocal() -> None:
@@ -684,11 +690,92 @@ def test_sliding_planes_follow_a_pair_that_moves_apart_and_stay_reciprocal() -> 
     lead = leader.regions.build(ego, np.zeros((0, 3)), None)
     Al, bl = lead.A[:, 0], lead.b[:, 0]
     np.testing.assert_allclose(Al, -A1, atol=1e-9)
-    r_sum = 0.33 + 0.33 + PlannerConfig().regions.safety_margin
-    np.testing.assert_allclose(-bl - b1, r_sum, atol=1e-6)
+    np.testing.assert_allclose(-bl - b1, R_SUM, atol=1e-6)
 
 
-def test_a_closing_pair_keeps_the_static_cell() -> None:
+@pytest.mark.parametrize("slide", ["diverging", "predicted", "priority"])
+def test_a_closing_pair_keeps_the_static_cell(slide: str) -> None:
+    """Head-on at 1.5 m, closing at 1.5 m/s: the predictions would touch, so no plane slides."""
     A0, b0 = _peer_face((1.0, 0.0), (-0.5, 0.0), "none")
-    A1, b1 = _peer_face((1.0, 0.0), (-0.5, 0.0), "diverging")
+    A1, b1 = _peer_face((1.0, 0.0), (-0.5, 0.0), slide)
+    np.testing.assert_array_equal(A0, A1)
     np.testing.assert_array_equal(b0, b1)
+
+
+@pytest.mark.parametrize("slide", ["predicted", "priority"])
+def test_predicted_planes_let_a_column_follow_at_its_speed(slide: str) -> None:
+    """Two robots 1.5 m apart in a lane at 1 m/s: 'diverging' keeps the static cell (they do not
+    part), the predicted plane moves with both, 1 m per second of the horizon."""
+    A0, b0 = _peer_face((1.0, 0.0), (1.0, 0.0), "none")
+    np.testing.assert_array_equal(_peer_face((1.0, 0.0), (1.0, 0.0), "diverging")[1], b0)
+    A1, b1 = _peer_face((1.0, 0.0), (1.0, 0.0), slide)
+    ts = QPPlanner("r", standalone_layout()).ts
+    np.testing.assert_allclose(A1, A0, atol=1e-12)
+    np.testing.assert_allclose(b1, b0[0] + 1.0 * ts, atol=1e-6)
+
+
+def test_predicted_planes_ramp_with_the_closest_predicted_gap() -> None:
+    """A still ego and a peer that will pass it with a free gap `clear`: the peer's prediction
+    slides the plane by w = clear / SLIDE_RAMP of its way (between the static plane, 0, and the
+    full slide, 1)."""
+    from planner.regions import BufferedRegions
+
+    ramp = BufferedRegions.SLIDE_RAMP
+    for clear in (0.25 * ramp, 0.75 * ramp):  # closest free gap of the two predictions
+        d = R_SUM + clear  # the peer passes along x = d
+        A0, b0 = _peer_face((0.0, 0.0), (0.0, 0.5), "none", pos_peer=(d, -1.0))
+        A1, b1 = _peer_face((0.0, 0.0), (0.0, 0.5), "predicted", pos_peer=(d, -1.0))
+        w = clear / ramp
+        ts = QPPlanner("r", standalone_layout()).ts
+        other = np.array([d, -1.0]) + (w * ts)[:, None] * np.array([0.0, 0.5])
+        n = other / np.linalg.norm(other, axis=1)[:, None]
+        np.testing.assert_allclose(A1, n, atol=1e-6)
+        np.testing.assert_allclose(b1, 0.5 * np.einsum("sa,sa->s", n, other) - 0.5 * R_SUM,
+                                   atol=1e-6)
+        assert not np.allclose(b1, b0)
+
+
+def test_priority_gives_way_to_the_robot_nearer_the_crossing() -> None:
+    """The ego 1 m before a crossing, the peer 2 m before it, both at 1 m/s: their predictions
+    would meet, so 'predicted' keeps the static cell; 'priority' slides the plane with the ego's
+    prediction and holds the peer's, and the peer, planning from its side, builds the mirror
+    plane (the same gap r_sum between them) with its own position inside at every sample."""
+    ego, peer = ((-1.0, 0.0), (1.0, 0.0)), ((0.0, -2.0), (0.0, 1.0))
+    A0, b0 = _peer_face(ego[1], peer[1], "none", pos_ego=ego[0], pos_peer=peer[0])
+    Ap, bp = _peer_face(ego[1], peer[1], "predicted", pos_ego=ego[0], pos_peer=peer[0])
+    np.testing.assert_array_equal(bp, b0)
+    A1, b1 = _peer_face(ego[1], peer[1], "priority", pos_ego=ego[0], pos_peer=peer[0])
+    ts = QPPlanner("r", standalone_layout()).ts
+    own = np.array(ego[0]) + ts[:, None] * np.array(ego[1])
+    diff = np.array(peer[0]) - own
+    n = diff / np.linalg.norm(diff, axis=1)[:, None]
+    np.testing.assert_allclose(A1, n, atol=1e-6)
+    np.testing.assert_allclose(b1, np.einsum("sa,sa->s", n, 0.5 * (own + peer[0])) - 0.5 * R_SUM,
+                               atol=1e-6)
+    assert np.all(np.einsum("sa,sa->s", A1, own) <= b1 + 1e-9)  # the ego may go on
+    A2, b2 = _peer_face(peer[1], ego[1], "priority", pos_ego=peer[0], pos_peer=ego[0])
+    np.testing.assert_allclose(A2, -A1, atol=1e-6)
+    np.testing.assert_allclose(-b2 - b1, R_SUM, atol=1e-6)
+    assert np.all(A2 @ np.array(peer[0]) <= b2 + 1e-9)  # the peer may wait where it is
+
+
+def test_static_rung_when_the_sliding_regions_are_infeasible(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The QP on the sliding planes fails: the ladder re-solves on the static cells (one more
+    call) before the previous plan, and the plan keeps the regions it was solved in."""
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, PlannerConfig())
+    column = make_obs(layout, vel=(1.0, 0.0), peers=[(1.5, 0.0, 1.0, 0.0)])
+    regions = planner.regions.build(decode(column, layout), np.zeros((0, 3)), None)
+    assert regions.static is not None and not np.allclose(regions.b, regions.static.b)
+    fake = ScriptedSolve(planner.solver.backend.solve, ["infeasible", "real"])
+    monkeypatch.setattr(planner.solver.backend, "solve", fake)
+    planner.act(column)
+    st = planner.last_plan.stats
+    assert (st.status, st.fallback) == ("solved", "static") and fake.calls == 2
+    np.testing.assert_array_equal(planner.last_plan.polytopes[1], regions.static.b)
+    assert in_regions(planner.last_plan)
+    assert planner.last_accepted is not None  # a static solve is a solve
+    # no sliding plane (no peer): no static rung, the ladder goes on as before
+    still = make_obs(layout, time=0.04, pos=(0.04, 0.0), vel=(1.0, 0.0))
+    assert planner.regions.build(decode(still, layout), np.zeros((0, 3)), None).static is None
