@@ -185,17 +185,22 @@ class PerceptionConfig:
     """Lidar to obstacle circles (section IV): clusters split at range jumps over `split_jump`
     and into pieces no longer than `max_cluster_length` (0: no limit), the nearest
     `max_circles` kept. `memory` > 0 keeps circles of the scans of the last `memory` s that
-    the current scan no longer shows (a wall seen edge-on from a doorway returns no ray)."""
+    the current scan no longer shows (a wall seen edge-on from a doorway returns no ray).
+    `bridge_rays`: a cluster goes on across up to that many no-returns between two returns
+    within `split_jump` (rays a lidar dropped from a wall; 0: the paper's runs)."""
 
     max_circles: int = 12
     split_jump: float = 0.3
     max_cluster_length: float = 0.6
     memory: float = 0.3
+    bridge_rays: int = 2
 
     def __post_init__(self) -> None:
         _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory"))
-        check(isinstance(self.max_circles, int) and self.max_circles >= 0, "PerceptionConfig",
-              "max_circles", self.max_circles, "an int >= 0")
+        for name in ("max_circles", "bridge_rays"):
+            value = getattr(self, name)
+            check(isinstance(value, int) and not isinstance(value, bool) and value >= 0,
+                  "PerceptionConfig", name, value, "an int >= 0")
 
 
 @dataclass(frozen=True)
@@ -336,7 +341,8 @@ _PAPER: dict[str, dict[str, Any]] = {
     "waypoints": {"mode": "equality", "target": "beyond_horizon"},
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
                 "obstacle_normals": "position", "overlap_margin": 1e-3},
-    "perception": {"split_jump": 1e9, "max_cluster_length": 0.0, "memory": 0.0},
+    "perception": {"split_jump": 1e9, "max_cluster_length": 0.0, "memory": 0.0,
+                   "bridge_rays": 0},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
     "deadlock": {"rule": "none"},

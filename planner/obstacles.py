@@ -101,7 +101,7 @@ class LidarObstacles:
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
             peer_positions=peers.positions[peers.present], peer_radii=peers.radii[peers.present],
-            max_circles=cfg.max_circles,
+            max_circles=cfg.max_circles, bridge=cfg.bridge_rays,
         )
         return np.column_stack((centers, radii)) if len(radii) else np.zeros((0, 3))
 

@@ -86,15 +86,16 @@ def _scan_arrays(ranges: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np
     return ranges, angles
 
 
-def _runs(hit, points, full_circle, split_jump):
-    """Hit indices in cluster order, continuation flags between them, and whether rotated."""
+def _runs(hit, points, full_circle, split_jump, bridge=0):
+    """Hit indices in cluster order, continuation flags between them, and whether rotated.
+    Two returns continue a run across at most `bridge` no-returns between them."""
     idx = np.flatnonzero(hit)
     n = idx.size
     if n == 0:
         return idx, np.zeros(0, dtype=bool), False
     P = points[idx]
     jump = np.hypot(*(P[1:] - P[:-1]).T)
-    cont = (idx[1:] - idx[:-1] == 1) & (jump <= split_jump)
+    cont = (idx[1:] - idx[:-1] <= 1 + bridge) & (jump <= split_jump)
     R = hit.shape[0]
     rotated = False
     if (
@@ -160,12 +161,15 @@ def cluster_scan(
     heading: float,
     split_jump: float = 0.3,
     wrap: bool | None = None,
+    bridge: int = 0,
 ) -> ScanClusters:
     """Stage 1: the scan's returns grouped into clusters.
 
     Rays are taken in ascending angle (sorted when given otherwise). A cluster is a run of
     neighbouring returns, split where consecutive points are more than ``split_jump`` apart
-    (``inf``: the paper's runs between no-returns). ``wrap``: whether the first and last rays
+    (``inf``: the paper's runs between no-returns). ``bridge``: a run goes on across at most
+    that many no-returns when the returns on both sides are within ``split_jump`` (a ray
+    dropped from a wall: no opening is that narrow). ``wrap``: whether the first and last rays
     are neighbours; None detects a 360 degree scan. Clusters are numbered in sweep order,
     except that a run wrapping through the last and the first ray is cluster 0.
     """
@@ -180,7 +184,7 @@ def cluster_scan(
     if hit.any():
         points = scan_points(ranges, angles, position, heading)
         full = _is_full_circle(angles) if wrap is None else bool(wrap)
-        idx, cont, _ = _runs(hit, points, full, float(split_jump))
+        idx, cont, _ = _runs(hit, points, full, float(split_jump), int(bridge))
         starts = np.concatenate(([True], ~cont))
         points = points[idx]
     else:  # no returns: no clusters
@@ -391,6 +395,7 @@ def scan_to_circles(
     fit_tol: float = 0.02,
     min_fit_points: int = 5,
     wrap: bool | None = None,
+    bridge: int = 0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Obstacle circles ``(centres (M, 2), radii (M,))`` from one scan, nearest first.
 
@@ -399,6 +404,7 @@ def scan_to_circles(
     and ``max_cluster_length = 0`` give the paper's grouping (one circle per run of returns).
     ``max_fit_radius`` defaults to ``max_cluster_length / 2`` (no cap when that is 0).
     ``wrap``: whether the first and last rays are neighbours; None detects a 360 degree scan.
+    ``bridge``: no-returns a cluster may go on across (see `cluster_scan`).
     ``peer_positions`` (K, 2) / ``peer_radii`` (K,): known peers whose returns are dropped.
     """
     ranges, angles = _scan_arrays(ranges, angles)
@@ -406,7 +412,8 @@ def scan_to_circles(
         return np.zeros((0, 2)), np.zeros(0)
     if max_fit_radius is None:
         max_fit_radius = 0.5 * max_cluster_length if max_cluster_length > 0 else np.inf
-    clusters = cluster_scan(ranges, angles, max_range, position, heading, split_jump, wrap)
+    clusters = cluster_scan(ranges, angles, max_range, position, heading, split_jump, wrap,
+                            bridge)
     fits = fit_circles(clusters, max_fit_radius, fit_tol, min_fit_points)
     circles = cover_clusters(clusters, fits, max_cluster_length)
     circles = drop_peers(circles, clusters, peer_positions, peer_radii, peer_margin)

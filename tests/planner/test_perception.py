@@ -304,3 +304,27 @@ def test_scan_to_circles_is_the_composition_of_the_stages():
                       peer_radii=peer_r, max_circles=12)
     np.testing.assert_array_equal(c, circles.center)
     np.testing.assert_array_equal(r, circles.radius)
+
+
+def test_bridge_closes_rays_dropped_from_a_wall_but_not_an_opening():
+    """A wall 1 m away with two rays dropped (the lidar's ray dropout) is one cluster with
+    bridge=2 and three without; a door 0.6 m wide in it (wider than split_jump) stays open."""
+    pose = (0.0, 0.0, 0.0)
+    wall = ((-3.0, -1.0), (3.0, -1.0))
+    ranges = scan(pose, segments=[wall])
+    front = np.flatnonzero(ranges < MAX_RANGE)
+    dropped = ranges.copy()
+    dropped[front[40]] = MAX_RANGE
+    dropped[[front[80], front[81]]] = MAX_RANGE
+    assert clusters_of(ranges, pose).n_clusters == 1
+    assert clusters_of(dropped, pose).n_clusters == 3
+    assert clusters_of(dropped, pose, bridge=2).n_clusters == 1
+    assert clusters_of(dropped, pose, bridge=1).n_clusters == 2  # the pair stays a gap
+    door = scan(pose, segments=[((-3.0, -1.0), (-0.3, -1.0)), ((0.3, -1.0), (3.0, -1.0))])
+    assert clusters_of(door, pose, bridge=2).n_clusters == 2
+    # the bridged cluster's circles still cover every return
+    centers, radii = circles_of(dropped, pose, bridge=2, max_circles=100,
+                                max_cluster_length=0.6)
+    pts = scan_points(dropped, ANGLES, np.zeros(2), 0.0)[dropped < MAX_RANGE]
+    gap = np.linalg.norm(pts[:, None] - centers[None], axis=2) - radii[None]
+    assert np.all(gap.min(axis=1) <= 1e-9)

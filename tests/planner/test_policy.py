@@ -428,7 +428,7 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("trajectory", "initial_acceleration"), ("solver", "backend"),
                     ("solver", "row_selection"), ("waypoints", "target"),
                     ("regions", "obstacle_normals"), ("regions", "overlap_margin"),
-                    ("perception", "memory"), ("guidance", "mode")}
+                    ("perception", "memory"), ("perception", "bridge_rays"), ("guidance", "mode")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory
