@@ -32,7 +32,7 @@ Backend = Literal["proxsuite", "daqp"]
 DeadlockRule = Literal["none", "right_hand"]
 DiffDriveTracker = Literal["mpc", "offset"]
 GuidanceMode = Literal["none", "grid"]
-Slide = Literal["none", "diverging", "predicted", "priority"]
+Slide = Literal["none", "predicted", "priority"]
 
 
 def _check_choices(section: Any) -> None:
@@ -161,8 +161,8 @@ class RegionConfig:
     margins may close in by that much every cycle (measured: 1e-3 m let two still robots creep
     into contact over 20 s); with 0 they may only part. `slide` (buffered regions on the
     sample rows only): the plane of a pair follows both robots' constant-velocity predictions
-    over the horizon instead of holding today's midpoint — 'diverging' for pairs moving apart,
-    'predicted' for every pair whose predictions pass clear, 'priority' (best) also giving
+    over the horizon instead of holding today's midpoint — 'predicted' for every pair whose
+    predictions pass clear, 'priority' (best) also giving
     right of way at a crossing to the robot nearer it (`planner.regions.BufferedRegions`)."""
 
     mode: RegionMode = "buffered"

@@ -149,9 +149,9 @@ class BufferedRegions(_Hyperplanes):
     Sliding planes (`slide`, ours): a static cell holds a robot 1 m behind another in a lane to
     today's midpoint for the whole horizon, although the leader drives away at the same speed.
     With sliding, the plane of a pair at sample time t_k bisects both robots' constant-velocity
-    predictions instead, each advanced by its weight times t_k (`_slide_weights`): 'diverging'
-    slides pairs moving apart, 'predicted' every pair whose predictions pass clear, 'priority'
-    also gives right of way in a crossing. Both robots compute the same two predictions and
+    predictions instead, each advanced by its weight times t_k (`_slide_weights`): 'predicted'
+    slides every pair whose predictions pass clear, 'priority' also gives right of way in a
+    crossing. Both robots compute the same two predictions and
     weights, so the planes stay reciprocal. The regions then keep the static cells beside them
     (`Regions.static`) for the fallback ladder: a robot whose sliding region is empty (its
     followers' planes push it into a wall) re-plans on the static cells."""
@@ -159,8 +159,6 @@ class BufferedRegions(_Hyperplanes):
     mode = "buffered"
     _now = np.zeros(1)
     slide = "none"  # set from the config by `make_regions` (the sample rows only)
-    SLIDE_SPEED = 0.02  # m/s: a decision the two robots might make differently costs at most
-    #                     SLIDE_SPEED * horizon / 2 of the safety margin (0.03 m at 3 s)
     SLIDE_RAMP = 0.1  # m: predicted closest free gap from which a plane slides fully
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
@@ -204,8 +202,7 @@ class BufferedRegions(_Hyperplanes):
                        r_sum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Per peer, how far (0..1) the ego's and the peer's predictions slide the plane.
 
-        'diverging': both 1 for a pair moving apart (separation speed >= `SLIDE_SPEED`), else
-        0. 'predicted': both min(c / `SLIDE_RAMP`, 1), c the free gap the two constant-velocity
+        'predicted': both min(c / `SLIDE_RAMP`, 1), c the free gap the two constant-velocity
         predictions keep at their closest approach within the horizon (0 when they would
         touch): the plane moves continuously from the static one to the fully sliding one as a
         pair's encounter becomes a clear pass. 'priority' adds, for a pair that would not pass
@@ -218,14 +215,8 @@ class BufferedRegions(_Hyperplanes):
         symmetric under swapping them), so the planes stay reciprocal. With the predictions
         r_sum apart the normals are defined and never flip, and each robot's own weighted
         prediction stays inside its half."""
-        d0 = np.hypot(gap[:, 0], gap[:, 1])
-        dv = pv - v
-        if self.slide == "diverging":
-            apart = np.einsum("ka,ka->k", gap, dv)
-            w = ((d0 > r_sum) & (apart >= self.SLIDE_SPEED * d0)).astype(np.float64)
-            return w, w
         T = self.ts[-1]
-        w = np.clip(_closest_gap(gap, dv, r_sum, T) / self.SLIDE_RAMP, 0.0, 1.0)
+        w = np.clip(_closest_gap(gap, pv - v, r_sum, T) / self.SLIDE_RAMP, 0.0, 1.0)
         if self.slide != "priority":
             return w, w
         c_own = _closest_gap(gap, -v, r_sum, T)  # the ego's prediction past the peer now

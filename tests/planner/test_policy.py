@@ -673,18 +673,18 @@ R_SUM = 0.33 + 0.33 + PlannerConfig().regions.safety_margin  # two Fireflies, in
 
 
 def test_sliding_planes_follow_a_pair_that_moves_apart_and_stay_reciprocal() -> None:
-    """A robot 1.5 m behind another, both at 1 m/s: the static cell stops it at today's
-    midpoint; the sliding plane moves with the pair, 1 m per second of the horizon, and the
+    """A robot 1.5 m behind another that drives away (1 m/s against 1.2 m/s): the static cell
+    stops it at today's midpoint; the sliding plane moves with the pair's mean speed, and the
     leader (seeing the follower behind it) builds the mirror plane with the same gap."""
     A0, b0 = _peer_face((1.0, 0.0), (1.2, 0.0), "none")
-    A1, b1 = _peer_face((1.0, 0.0), (1.2, 0.0), "diverging")
+    A1, b1 = _peer_face((1.0, 0.0), (1.2, 0.0), "predicted")
     np.testing.assert_allclose(A0, [[1.0, 0.0]] * len(A0))
     np.testing.assert_allclose(b0, b0[0])  # static: one plane for every sample
     ts = QPPlanner("r", standalone_layout()).ts
     np.testing.assert_allclose(b1, b0[0] + 1.1 * ts, atol=1e-6)  # the midpoint moves at 1.1
     # the leader's own face, computed from its side: the mirror plane, the same gap r_sum
     layout = standalone_layout()
-    leader = QPPlanner("robot_1", layout, PlannerConfig().replace(regions={"slide": "diverging"}))
+    leader = QPPlanner("robot_1", layout, PlannerConfig().replace(regions={"slide": "predicted"}))
     ego = decode(make_obs(layout, pos=(1.5, 0.0), vel=(1.2, 0.0),
                           peers=[(0.0, 0.0, 1.0, 0.0)]), layout)
     lead = leader.regions.build(ego, np.zeros((0, 3)), None)
@@ -693,7 +693,7 @@ def test_sliding_planes_follow_a_pair_that_moves_apart_and_stay_reciprocal() -> 
     np.testing.assert_allclose(-bl - b1, R_SUM, atol=1e-6)
 
 
-@pytest.mark.parametrize("slide", ["diverging", "predicted", "priority"])
+@pytest.mark.parametrize("slide", ["predicted", "priority"])
 def test_a_closing_pair_keeps_the_static_cell(slide: str) -> None:
     """Head-on at 1.5 m, closing at 1.5 m/s: the predictions would touch, so no plane slides."""
     A0, b0 = _peer_face((1.0, 0.0), (-0.5, 0.0), "none")
@@ -704,10 +704,9 @@ def test_a_closing_pair_keeps_the_static_cell(slide: str) -> None:
 
 @pytest.mark.parametrize("slide", ["predicted", "priority"])
 def test_predicted_planes_let_a_column_follow_at_its_speed(slide: str) -> None:
-    """Two robots 1.5 m apart in a lane at 1 m/s: 'diverging' keeps the static cell (they do not
-    part), the predicted plane moves with both, 1 m per second of the horizon."""
+    """Two robots 1.5 m apart in a lane at 1 m/s (they do not part): the predicted plane moves
+    with both, 1 m per second of the horizon."""
     A0, b0 = _peer_face((1.0, 0.0), (1.0, 0.0), "none")
-    np.testing.assert_array_equal(_peer_face((1.0, 0.0), (1.0, 0.0), "diverging")[1], b0)
     A1, b1 = _peer_face((1.0, 0.0), (1.0, 0.0), slide)
     ts = QPPlanner("r", standalone_layout()).ts
     np.testing.assert_allclose(A1, A0, atol=1e-12)
