@@ -160,6 +160,7 @@ class BufferedRegions(_Hyperplanes):
     _now = np.zeros(1)
     slide = "none"  # set from the config by `make_regions` (the sample rows only)
     SLIDE_RAMP = 0.1  # m: predicted closest free gap from which a plane slides fully
+    SLIDE_MAX_AGE = 0.3  # s: message age from which a plane no longer slides
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
@@ -185,6 +186,9 @@ class BufferedRegions(_Hyperplanes):
         r_sum = peers.radii + ego.radius + self.cfg.safety_margin
         pv = peers.velocities  # the constant-velocity model
         w_own, w_peer = self._slide_weights(gap, v, pv, r_sum)
+        if self.SLIDE_MAX_AGE < np.inf:
+            fade = np.clip(1.0 - peers.ages / self.SLIDE_MAX_AGE, 0.0, 1.0)
+            w_own, w_peer = w_own * fade, w_peer * fade
         k = np.flatnonzero(peers.present & ((w_own > 0.0) | (w_peer > 0.0)))
         if not len(k):
             return False

@@ -713,6 +713,26 @@ def test_predicted_planes_let_a_column_follow_at_its_speed(slide: str) -> None:
     np.testing.assert_allclose(b1, b0[0] + 1.0 * ts, atol=1e-6)
 
 
+def test_planes_slide_less_as_the_peer_message_ages() -> None:
+    """A column at 1 m/s: a fresh message slides the plane fully, one half SLIDE_MAX_AGE old
+    half as far (from the peer extrapolated to now), one SLIDE_MAX_AGE old not at all: the two
+    robots' predictions of each other then differ too much for the planes to stay reciprocal
+    (measured: contacts under 0.5 s link latency, none with static cells)."""
+    from planner.regions import BufferedRegions
+
+    layout = standalone_layout()
+    planner = QPPlanner("robot_0", layout, PlannerConfig())
+    ts = planner.ts
+    for fraction, slid in ((0.0, 1.0), (0.5, 0.5), (1.0, 0.0)):
+        obs = make_obs(layout, vel=(1.0, 0.0), peers=[(1.5, 0.0, 1.0, 0.0)])
+        layout.unpack(obs)["peers"][0, -1] = fraction * BufferedRegions.SLIDE_MAX_AGE
+        ego = decode(obs, layout)
+        regions = planner.regions.build(ego, np.zeros((0, 3)), None)
+        b = regions.b[:, 0]
+        static = b if regions.static is None else regions.static.b[:, 0]
+        np.testing.assert_allclose(b, static[0] + slid * ts, atol=1e-6)
+
+
 def test_predicted_planes_ramp_with_the_closest_predicted_gap() -> None:
     """A still ego and a peer that will pass it with a free gap `clear`: the peer's prediction
     slides the plane by w = clear / SLIDE_RAMP of its way (between the static plane, 0, and the
