@@ -120,6 +120,32 @@ def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray
 
 
 @njit(cache=True)
+def _segment_free_of_discs(n: int, origin: np.ndarray, cell: float, discs: np.ndarray,
+                           r_block: float, a: np.ndarray, b: np.ndarray,
+                           skip: float = 0.0) -> bool:
+    """`_segment_free` on the grid `_stamp` would build from `discs`, without building it: the
+    cells the segment passes are tested against the discs directly (the same cell centres and
+    distances, so the same answer at a fraction of the cost when the way is clear)."""
+    length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2)
+    m = int(length / (0.5 * cell)) + 1
+    for k in range(m + 1):
+        f = k / m
+        if f * length < skip:
+            continue
+        i = int(math.floor((a[0] + f * (b[0] - a[0]) - origin[0]) / cell))
+        j = int(math.floor((a[1] + f * (b[1] - a[1]) - origin[1]) / cell))
+        if not (0 <= i < n and 0 <= j < n):
+            continue
+        x0 = origin[0] + (i + 0.5) * cell
+        y0 = origin[1] + (j + 0.5) * cell
+        for d in range(discs.shape[0]):
+            x, y = x0 - discs[d, 0], y0 - discs[d, 1]
+            if math.sqrt(x * x + y * y) - discs[d, 2] <= r_block:
+                return False
+    return True
+
+
+@njit(cache=True)
 def _segment_free(cost: np.ndarray, origin: np.ndarray, cell: float, a: np.ndarray,
                   b: np.ndarray, skip: float = 0.0) -> bool:
     """No BLOCKED cell on the segment a-b beyond `skip` m from a (sampled at half a cell;
@@ -156,6 +182,7 @@ def _compile() -> None:
     _stamp(cost, origin, 1.0, np.zeros((1, 3)), 0.5, 1.0, 1.0)
     _dijkstra(cost, 1, 1, _STEPS)
     _segment_free(cost, origin, 1.0, origin, np.ones(2), 0.0)
+    _segment_free_of_discs(3, origin, 1.0, np.zeros((1, 3)), 0.5, origin, np.ones(2), 0.0)
 
 
 class GridGuidance:
@@ -236,14 +263,14 @@ class GridGuidance:
         p = np.asarray(ego.position, dtype=np.float64)
         n, cell = self.size, cfg.cell
         origin = p - 0.5 * n * cell
-        cost = np.ones((n, n))
         r_block = ego.radius + cfg.clearance
-        _stamp(cost, origin, cell, discs, r_block, r_block + cfg.margin, cfg.margin_cost)
         # what lies within the blocking radius is the regions' business (a robot in a doorway
         # is already inside its jambs' inflation): only the way beyond it decides
         skip = r_block + cell
-        if _segment_free(cost, origin, cell, p, target.point, skip):
+        if _segment_free_of_discs(n, origin, cell, discs, r_block, p, target.point, skip):
             return target
+        cost = np.ones((n, n))
+        _stamp(cost, origin, cell, discs, r_block, r_block + cfg.margin, cfg.margin_cost)
         if ego.time - self.path_time >= cfg.period - 1e-6 or len(self.path) < 2:
             self.path = self.search(ego, target, cost, origin)
             self.path_time = ego.time

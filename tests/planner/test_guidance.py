@@ -9,7 +9,15 @@ import numpy as np
 
 from planner import PlannerConfig, QPPlanner
 from planner.config import GuidanceConfig
-from planner.guidance import _STEPS, BLOCKED, GridGuidance, _dijkstra, _segment_free, _stamp
+from planner.guidance import (
+    _STEPS,
+    BLOCKED,
+    GridGuidance,
+    _dijkstra,
+    _segment_free,
+    _segment_free_of_discs,
+    _stamp,
+)
 from planner.observation import decode
 from planner.targets import Target
 from tests.planner.test_policy import RANGE, make_obs, standalone_layout
@@ -75,3 +83,21 @@ def test_the_planner_takes_guidance_from_its_config() -> None:
     layout = standalone_layout()
     assert type(QPPlanner("r", layout).guidance).__name__ == "GridGuidance"
     assert type(QPPlanner("r", layout, PlannerConfig.paper()).guidance).__name__ == "NoGuidance"
+
+
+def test_the_segment_check_on_discs_answers_as_the_stamped_grid() -> None:
+    """`_segment_free_of_discs` (the clear-way test without building the grid) agrees with
+    `_segment_free` on the grid `_stamp` builds, on random discs, returns and segments."""
+    rng = np.random.default_rng(0)
+    n, cell, r_block = 60, 0.1, 0.48
+    origin = np.array([-3.0, -3.0])
+    for trial in range(300):
+        k = int(rng.integers(0, 12))
+        discs = np.column_stack((rng.uniform(-3.5, 3.5, (k, 2)),
+                                 rng.choice([0.0, 0.2, 0.4], k)))
+        cost = np.ones((n, n))
+        _stamp(cost, origin, cell, discs, r_block, r_block + 0.3, 4.0)
+        a, b = rng.uniform(-3.2, 3.2, 2), rng.uniform(-3.2, 3.2, 2)
+        skip = float(rng.choice([0.0, r_block + cell]))
+        assert _segment_free_of_discs(n, origin, cell, discs, r_block, a, b, skip) == \
+            _segment_free(cost, origin, cell, a, b, skip), trial
