@@ -227,8 +227,9 @@ class GridGuidance:
         keep = self.stamps > ego.time - self.cfg.memory
         discs = np.concatenate((new, self.discs[keep]))
         stamps = np.concatenate((np.full(len(new), ego.time), self.stamps[keep]))
-        _, first = np.unique(np.floor(discs[:, :2] / self.cfg.cell).astype(np.int64), axis=0,
-                             return_index=True)
+        ij = np.floor(discs[:, :2] / self.cfg.cell).astype(np.int64)
+        # one int64 key per cell, ordered as the (i, j) rows (np.unique on rows is 10x slower)
+        _, first = np.unique(ij[:, 0] * (1 << 32) + (ij[:, 1] + (1 << 31)), return_index=True)
         self.discs, self.stamps = discs[first], stamps[first]
         return self.discs
 
