@@ -13,7 +13,7 @@ import numpy as np
 
 from planner.config import PerceptionConfig
 from planner.observation import EgoObservation
-from planner.perception import scan_to_circles
+from planner.perception import scan_points, scan_to_circles
 
 
 def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
@@ -26,7 +26,13 @@ def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
 
 
 class CircleMemory:
-    """Circles the scan no longer shows, kept for `memory` s (`PerceptionConfig`)."""
+    """Circles the scan no longer shows, kept for `memory` s (`PerceptionConfig`).
+
+    A remembered circle is seen again, and dropped, when a current circle covers it or a
+    current return lies in it: the scan sees that place now, split into other pieces. A wall
+    whose rays drop out at random (`LidarConfig.dropout`) is cut differently every scan, and
+    keeping each scan's pieces crowded the nearest `max_circles` with copies of one wall, whose
+    summed obstacle cost held a robot 0.3 m from a goal beside it (measured)."""
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.cfg = config
@@ -36,10 +42,12 @@ class CircleMemory:
         self._kept = np.zeros((0, 3))  # the last cycle's circles and when each was last seen
         self._kept_time = np.zeros(0)
 
-    def __call__(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+    def __call__(self, ego: EgoObservation, circles: np.ndarray,
+                 returns: np.ndarray | None = None) -> np.ndarray:
         """The scan's circles and the last cycle's circles seen within `memory` s that no
-        current circle covers and no heard peer stands on, the nearest `max_circles` (only
-        keeping near ones saved 30 us a cycle but let robots touch door jambs)."""
+        current circle covers, no current return (`returns` (P, 2), world frame) lies in and
+        no heard peer stands on, the nearest `max_circles` (only keeping near ones saved 30 us
+        a cycle but let robots touch door jambs)."""
         cfg, peers = self.cfg, ego.peers
         now = ego.time - ego.lidar_age  # when this scan was taken
         old, seen = self._kept, self._kept_time
@@ -48,6 +56,10 @@ class CircleMemory:
             d = np.hypot(old[:, None, 0] - circles[None, :, 0],
                          old[:, None, 1] - circles[None, :, 1])
             keep &= ~np.any(d + old[:, None, 2] <= circles[None, :, 2] + 0.1, axis=1)
+        if returns is not None and len(returns) and keep.any():  # the scan sees it now
+            d = np.hypot(old[:, None, 0] - returns[None, :, 0],
+                         old[:, None, 1] - returns[None, :, 1])
+            keep &= ~np.any(d <= old[:, None, 2], axis=1)
         present = peers.present
         if keep.any() and present.any():  # a peer stands where it was seen
             pc, pr = peers.positions[present], peers.radii[present]
@@ -69,7 +81,8 @@ class CircleMemory:
 class NoMemory:
     """The scan's circles alone (`memory = 0`)."""
 
-    def __call__(self, ego: EgoObservation, circles: np.ndarray) -> np.ndarray:
+    def __call__(self, ego: EgoObservation, circles: np.ndarray,
+                 returns: np.ndarray | None = None) -> np.ndarray:
         return circles
 
     def reset(self) -> None:
@@ -92,16 +105,23 @@ class LidarObstacles:
         self.memory.reset()
 
     def __call__(self, ego: EgoObservation) -> np.ndarray:
-        return self.memory(ego, self._scan(ego))
+        circles, returns = self._scan(ego)
+        return self.memory(ego, circles, returns)
 
-    def _scan(self, ego: EgoObservation) -> np.ndarray:
+    def _scan(self, ego: EgoObservation) -> tuple[np.ndarray, np.ndarray | None]:
+        """This scan's circles and, with a memory, its returns (world frame)."""
         cfg, peers = self.cfg, ego.peers
         scan_p, scan_heading = scan_pose(ego)
+        returns = None
+        if cfg.memory > 0.0:
+            hit = ego.lidar < 0.999 * self.lidar_range  # perception's no-return test
+            returns = scan_points(ego.lidar[hit], self.ray_angles[hit], scan_p, scan_heading)
         centers, radii = scan_to_circles(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
             peer_positions=peers.positions[peers.present], peer_radii=peers.radii[peers.present],
             max_circles=cfg.max_circles, bridge=cfg.bridge_rays,
         )
-        return np.column_stack((centers, radii)) if len(radii) else np.zeros((0, 3))
+        circles = np.column_stack((centers, radii)) if len(radii) else np.zeros((0, 3))
+        return circles, returns
 
