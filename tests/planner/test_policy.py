@@ -631,6 +631,31 @@ def test_obstacle_memory_keeps_what_the_scan_no_longer_shows() -> None:
     assert len(circles(1.04, peers=[(1.0, 0.0, 0.0, 0.0)])) == 0  # a peer is there now
 
 
+def test_obstacle_memory_drops_a_circle_the_scan_sees_again() -> None:
+    """A wall piece remembered from the last scan is dropped when a current return lies in it
+    (the wall is seen again, cut into other pieces: rays dropped at random), and kept when no
+    ray returns from it (a wall edge-on)."""
+    layout = standalone_layout()
+    angles = np.asarray(layout.ray_angles)
+    obstacles = QPPlanner("robot_0", layout, PlannerConfig()).obstacles
+    wall = ray_circle_ranges(angles, np.zeros(2), np.array([1.2, 0.0]), 0.5)  # a broad arc
+    first = obstacles(decode(make_obs(layout, time=0.0, lidar=wall), layout))
+    assert len(first) >= 2
+    # the next scan drops every other return: other pieces, each remembered one has a return
+    dropped = wall.copy()
+    hits = np.flatnonzero(wall < RANGE)
+    dropped[hits[1::2]] = RANGE
+    again = obstacles(decode(make_obs(layout, time=0.04, lidar=dropped), layout))
+    current = obstacles._scan(decode(make_obs(layout, time=0.04, lidar=dropped), layout))[0]
+    np.testing.assert_allclose(again, current[np.argsort(np.hypot(*current[:, :2].T)
+                                                         - current[:, 2], kind="stable")])
+    # a scan with no return from the wall keeps what was remembered
+    obstacles.reset()
+    obstacles(decode(make_obs(layout, time=0.0, lidar=wall), layout))
+    kept = obstacles(decode(make_obs(layout, time=0.04), layout))
+    assert len(kept) == len(first)
+
+
 @pytest.mark.parametrize("cfg_name", ["best", "paper", "bezier", "no_memory"])
 def test_a_planner_leaves_no_reference_cycles(cfg_name: str) -> None:
     """Planners freed by reference counting alone: a user's loop that makes new ones per
