@@ -120,24 +120,37 @@ def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray
 
 
 @njit(cache=True)
-def _segment_free_of_discs(n: int, origin: np.ndarray, cell: float, discs: np.ndarray,
-                           r_block: float, a: np.ndarray, b: np.ndarray,
-                           skip: float = 0.0) -> bool:
-    """`_segment_free` on the grid `_stamp` would build from `discs`, without building it: the
-    cells the segment passes are tested against the discs directly (the same cell centres and
-    distances, so the same answer at a fraction of the cost when the way is clear)."""
+def _segment_cells(n: int, origin: np.ndarray, cell: float, a: np.ndarray, b: np.ndarray,
+                   skip: float) -> np.ndarray:
+    """The grid cells (i, j) of the segment a-b beyond `skip` m from a, sampled at half a cell
+    (parts outside the n x n grid left out), in order from a."""
     length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2)
     m = int(length / (0.5 * cell)) + 1
+    cells = np.empty((m + 1, 2), dtype=np.int64)
+    c = 0
     for k in range(m + 1):
         f = k / m
         if f * length < skip:
             continue
         i = int(math.floor((a[0] + f * (b[0] - a[0]) - origin[0]) / cell))
         j = int(math.floor((a[1] + f * (b[1] - a[1]) - origin[1]) / cell))
-        if not (0 <= i < n and 0 <= j < n):
-            continue
-        x0 = origin[0] + (i + 0.5) * cell
-        y0 = origin[1] + (j + 0.5) * cell
+        if 0 <= i < n and 0 <= j < n:
+            cells[c, 0], cells[c, 1] = i, j
+            c += 1
+    return cells[:c]
+
+
+@njit(cache=True)
+def _segment_free_of_discs(n: int, origin: np.ndarray, cell: float, discs: np.ndarray,
+                           r_block: float, a: np.ndarray, b: np.ndarray,
+                           skip: float = 0.0) -> bool:
+    """`_segment_free` on the grid `_stamp` would build from `discs`, without building it: the
+    cells the segment passes are tested against the discs directly (the same cell centres and
+    distances, so the same answer at a fraction of the cost when the way is clear)."""
+    cells = _segment_cells(n, origin, cell, a, b, skip)
+    for c in range(cells.shape[0]):
+        x0 = origin[0] + (cells[c, 0] + 0.5) * cell
+        y0 = origin[1] + (cells[c, 1] + 0.5) * cell
         for d in range(discs.shape[0]):
             x, y = x0 - discs[d, 0], y0 - discs[d, 1]
             if math.sqrt(x * x + y * y) - discs[d, 2] <= r_block:
@@ -150,16 +163,9 @@ def _segment_free(cost: np.ndarray, origin: np.ndarray, cell: float, a: np.ndarr
                   b: np.ndarray, skip: float = 0.0) -> bool:
     """No BLOCKED cell on the segment a-b beyond `skip` m from a (sampled at half a cell;
     parts outside the grid are free)."""
-    n = cost.shape[0]
-    length = math.sqrt((b[0] - a[0]) ** 2 + (b[1] - a[1]) ** 2)
-    m = int(length / (0.5 * cell)) + 1
-    for k in range(m + 1):
-        f = k / m
-        if f * length < skip:
-            continue
-        i = int(math.floor((a[0] + f * (b[0] - a[0]) - origin[0]) / cell))
-        j = int(math.floor((a[1] + f * (b[1] - a[1]) - origin[1]) / cell))
-        if 0 <= i < n and 0 <= j < n and cost[i, j] >= BLOCKED:
+    cells = _segment_cells(cost.shape[0], origin, cell, a, b, skip)
+    for c in range(cells.shape[0]):
+        if cost[cells[c, 0], cells[c, 1]] >= BLOCKED:
             return False
     return True
 

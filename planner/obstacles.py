@@ -13,7 +13,7 @@ import numpy as np
 
 from planner.config import PerceptionConfig
 from planner.observation import EgoObservation
-from planner.perception import scan_points, scan_to_circles
+from planner.perception import is_return, scan_points, scan_to_circles
 
 
 def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
@@ -114,7 +114,7 @@ class LidarObstacles:
         scan_p, scan_heading = scan_pose(ego)
         returns = None
         if cfg.memory > 0.0:
-            hit = ego.lidar < 0.999 * self.lidar_range  # perception's no-return test
+            hit = is_return(ego.lidar, self.lidar_range)
             returns = scan_points(ego.lidar[hit], self.ray_angles[hit], scan_p, scan_heading)
         centers, radii = scan_to_circles(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,

@@ -47,6 +47,7 @@ __all__ = [
     "cover_clusters",
     "drop_peers",
     "fit_circles",
+    "is_return",
     "keep_nearest",
     "scan_points",
     "scan_to_circles",
@@ -64,6 +65,13 @@ def scan_points(
     np.multiply(ranges, np.sin(th), out=out[:, 1])
     out += np.asarray(position, dtype=np.float64)[:2]
     return out
+
+
+def is_return(ranges: np.ndarray, max_range: float) -> np.ndarray:
+    """Which rays hit something: a range ``>= 0.999 max_range`` (or NaN/inf, or negative) is
+    a no-return."""
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(ranges) & (ranges >= 0.0) & (ranges < 0.999 * float(max_range))
 
 
 def _mean_step(angles: np.ndarray) -> float:
@@ -179,8 +187,7 @@ def cluster_scan(
     if ranges.size > 1 and not (angles[1:] > angles[:-1]).all():
         rays = np.argsort(angles, kind="stable")
         ranges, angles = ranges[rays], angles[rays]
-    with np.errstate(invalid="ignore"):
-        hit = np.isfinite(ranges) & (ranges >= 0.0) & (ranges < 0.999 * float(max_range))
+    hit = is_return(ranges, max_range)
     if hit.any():
         points = scan_points(ranges, angles, position, heading)
         full = _is_full_circle(angles) if wrap is None else bool(wrap)

@@ -227,13 +227,9 @@ class QPBuilder:
         b_eq = np.concatenate((self.initial.state(ego, last), self.eq_extra[1]))
         return QP(H, g, C, l, u, b_eq)
 
-    def with_regions(self, qp: QP, ego: EgoObservation, regions: Regions) -> QP:
-        """The same QP with the rows of other regions."""
-        C, l, u = self.rows(ego, regions, 1.0)
-        return replace(qp, C=C, l=l, u=u)
-
-    def relaxed(self, qp: QP, ego: EgoObservation, regions: Regions, factor: float) -> QP:
-        """The same QP with the derivative limits multiplied by `factor` (the paper's
-        fallback)."""
-        C, l, u = self.rows(ego, regions, factor)
+    def with_rows(self, qp: QP, ego: EgoObservation, regions: Regions,
+                  limit_factor: float = 1.0) -> QP:
+        """The same QP with the rows of `regions` and the derivative limits multiplied by
+        `limit_factor` (the fallback ladder: the static cells; the paper's relaxed limits)."""
+        C, l, u = self.rows(ego, regions, limit_factor)
         return replace(qp, C=C, l=l, u=u)

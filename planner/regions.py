@@ -158,26 +158,29 @@ class BufferedRegions(_Hyperplanes):
 
     mode = "buffered"
     _now = np.zeros(1)
-    slide = "none"  # set from the config by `make_regions` (the sample rows only)
     SLIDE_RAMP = 0.1  # m: predicted closest free gap from which a plane slides fully
     SLIDE_MAX_AGE = 0.3  # s: message age from which a plane no longer slides
+
+    def __init__(self, config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray,
+                 max_peers: int, max_circles: int, slide: str = "none") -> None:
+        super().__init__(config, basis, ts, max_peers, max_circles)
+        self.slide = slide
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
         pred = self._predict(ego, self._now)
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
-        A, b = np.repeat(A, S, axis=0), np.repeat(b, S, axis=0)
+        static = Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
         if self.slide != "none" and ego.peers.count:
-            static = Regions(A, b)
-            A, b = A.copy(), b.copy()
-            if self._slide(ego, pred[:, 0], A, b):
-                return Regions(A, b, static)
-        return Regions(A, b)
+            slid = self._slide(ego, pred[:, 0], static)
+            if slid is not None:
+                return slid
+        return static
 
-    def _slide(self, ego: EgoObservation, now: np.ndarray, A: np.ndarray, b: np.ndarray) -> bool:
-        """Replace, in place, the peer faces of sliding pairs by the sliding planes (False if
-        there are none): at sample time t_k each bisects the ego's constant-velocity prediction
+    def _slide(self, ego: EgoObservation, now: np.ndarray, static: Regions) -> Regions | None:
+        """`static` with the peer faces of sliding pairs replaced by the sliding planes (None
+        if none slides): at sample time t_k each bisects the ego's constant-velocity prediction
         at w_own t_k and the peer's at w_peer t_k (`_slide_weights`; both 0: the static
         plane)."""
         peers = ego.peers
@@ -186,21 +189,21 @@ class BufferedRegions(_Hyperplanes):
         r_sum = peers.radii + ego.radius + self.cfg.safety_margin
         pv = peers.velocities  # the constant-velocity model
         w_own, w_peer = self._slide_weights(gap, v, pv, r_sum)
-        if self.SLIDE_MAX_AGE < np.inf:
-            fade = np.clip(1.0 - peers.ages / self.SLIDE_MAX_AGE, 0.0, 1.0)
-            w_own, w_peer = w_own * fade, w_peer * fade
+        fade = np.clip(1.0 - peers.ages / self.SLIDE_MAX_AGE, 0.0, 1.0)
+        w_own, w_peer = w_own * fade, w_peer * fade
         k = np.flatnonzero(peers.present & ((w_own > 0.0) | (w_peer > 0.0)))
         if not len(k):
-            return False
+            return None
         own = p + (w_own[k, None] * self.ts)[..., None] * v  # (k, S, 2)
         other = now[k, None, :] + (w_peer[k, None] * self.ts)[..., None] * pv[k, None, :]
         diff = other - own
         n = diff / np.hypot(diff[..., 0], diff[..., 1])[..., None]
         mid = 0.5 * (other + own)
         off = np.einsum("ksa,ksa->ks", n, mid) - 0.5 * r_sum[k, None]
+        A, b = static.A.copy(), static.b.copy()
         A[:, k] = n.transpose(1, 0, 2)
         b[:, k] = off.T
-        return True
+        return Regions(A, b, static)
 
     def _slide_weights(self, gap: np.ndarray, v: np.ndarray, pv: np.ndarray,
                        r_sum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -286,9 +289,9 @@ def make_regions(config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray, m
     on_control_points = isinstance(basis, PiecewiseBezier)
     builder: RegionBuilder
     if config.mode == "buffered":
-        builder = BufferedRegions(config, basis, ts, max_peers, max_circles)
         # control-point rows need one polytope per segment: the sliding planes move per sample
-        builder.slide = "none" if on_control_points else config.slide
+        builder = BufferedRegions(config, basis, ts, max_peers, max_circles,
+                                  slide="none" if on_control_points else config.slide)
     elif on_control_points:
         builder = SweptSegmentRegions(config, basis, ts, max_peers, max_circles)
     else:

@@ -145,43 +145,44 @@ class FallbackLadder:
         pts = self.builder.basis.evaluate(coeffs, self.ts)
         return bool(np.all(np.einsum("sfa,sa->sf", regions.A, pts) <= regions.b + 1e-6))
 
+    def _timed(self, qp: QP, prev: np.ndarray | None,
+               deadline: Deadline) -> tuple[SolveRecord, float]:
+        """One backend call with what is left of the budget, its wall time, and the deadline
+        told when the solver stopped at its limit."""
+        t0 = time.perf_counter()
+        record = self.solver.solve(qp, prev, deadline.for_solve())
+        cost = time.perf_counter() - t0
+        if record.result.status is QPStatus.TIME_LIMIT:
+            deadline.note(SOLVER_LIMIT)
+        return record, cost
+
     def solve(self, qp: QP, ego: EgoObservation, regions: Regions, prev: np.ndarray | None,
               prev_time: float | None, deadline: Deadline) -> Solution:
         """`prev` is the last accepted plan shifted to now, accepted at `prev_time`. Each solve
-        gets `deadline.for_solve()` as its time limit; the relaxed re-solve is skipped when
-        less is left than the first solve took."""
-        t0 = time.perf_counter()
-        first = self.solver.solve(qp, prev, deadline.for_solve())
-        first_cost = time.perf_counter() - t0
-        if first.result.status is QPStatus.TIME_LIMIT:
-            deadline.note(SOLVER_LIMIT)
+        gets `deadline.for_solve()` as its time limit; a re-solve (static, relaxed) is skipped
+        when less is left than the solve before it took."""
+        first, cost = self._timed(qp, prev, deadline)
         if first.coeffs is not None:
             return Solution(first.coeffs, "none", (first,), regions)
         attempts: tuple[SolveRecord, ...] = (first,)
-        if regions.static is not None and deadline.for_solve() >= first_cost:
+        if regions.static is not None and deadline.for_solve() >= cost:
             regions = regions.static
-            qp = self.builder.with_regions(qp, ego, regions)
-            t0 = time.perf_counter()
-            static = self.solver.solve(qp, prev, deadline.for_solve())
-            first_cost = time.perf_counter() - t0
-            if static.result.status is QPStatus.TIME_LIMIT:
-                deadline.note(SOLVER_LIMIT)
-            if static.coeffs is not None:
-                return Solution(static.coeffs, "static", (first, static), regions)
+            qp = self.builder.with_rows(qp, ego, regions)
+            static, cost = self._timed(qp, prev, deadline)
             attempts = (first, static)
+            if static.coeffs is not None:
+                return Solution(static.coeffs, "static", attempts, regions)
         # observation times are float32, hence the 1e-4 s slack on hold_time
         if prev is not None and prev_time is not None and \
                 ego.time - prev_time <= self.cfg.hold_time + 1e-4 and \
                 (not self.check_previous or self.inside(prev, regions)):
             return Solution(prev, "previous", attempts, regions)
-        if deadline.for_solve() < first_cost:
+        if deadline.for_solve() < cost:
             deadline.note(RELAXED_SKIPPED)
             return Solution(None, "brake", attempts, regions)
-        relaxed = self.solver.solve(
-            self.builder.relaxed(qp, ego, regions, self.cfg.relax_factor), prev,
-            deadline.for_solve())
-        if relaxed.result.status is QPStatus.TIME_LIMIT:
-            deadline.note(SOLVER_LIMIT)
+        relaxed, _ = self._timed(
+            self.builder.with_rows(qp, ego, regions, self.cfg.relax_factor), prev, deadline)
+        attempts = attempts + (relaxed,)
         if relaxed.coeffs is not None:
-            return Solution(relaxed.coeffs, "relaxed", attempts + (relaxed,), regions)
-        return Solution(None, "brake", attempts + (relaxed,), regions)
+            return Solution(relaxed.coeffs, "relaxed", attempts, regions)
+        return Solution(None, "brake", attempts, regions)

@@ -247,10 +247,9 @@ def _read_config(p: Path) -> dict:
     return (yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None) or {}
 
 
-def read_actor(npz: str | Path) -> list[tuple[np.ndarray, np.ndarray, str]]:
-    """The layers (w, b, activation) of an `actor.npz` (`w<k>`, `b<k>`, `act<k>`), read
-    without unpickling; ValueError when it is not a chain of matching layers. The PPO and
-    MAPPO checkpoints share this format."""
+def _load_actor(npz: str | Path) -> tuple[list[tuple[np.ndarray, np.ndarray, str]], str | None]:
+    """The layers of an `actor.npz` and its `sha256` tag (None when it has none), in one read
+    without unpickling; ValueError when it is not a chain of matching layers."""
     npz = Path(npz)
     try:
         with np.load(npz, allow_pickle=False) as data:
@@ -258,6 +257,7 @@ def read_actor(npz: str | Path) -> list[tuple[np.ndarray, np.ndarray, str]]:
             layers = [(np.asarray(data[f"w{k}"], dtype=np.float64),
                        np.asarray(data[f"b{k}"], dtype=np.float64), str(data[f"act{k}"]))
                       for k in range(n)]
+            tag = str(data["sha256"]) if "sha256" in data.files else None
     except Exception as exc:  # noqa: BLE001 - a damaged file, object arrays, missing entries
         raise ValueError(f"{npz}: not a readable actor.npz ({type(exc).__name__}: {exc})") from exc
     if not layers:
@@ -266,17 +266,21 @@ def read_actor(npz: str | Path) -> list[tuple[np.ndarray, np.ndarray, str]]:
         if fn not in _ACT or w.ndim != 2 or b.shape != (w.shape[0],) or (
                 k and w.shape[1] != layers[k - 1][0].shape[0]):
             raise ValueError(f"{npz}: layer {k} is not a {list(_ACT)} layer of matching shape")
-    return layers
+    return layers, tag
+
+
+def read_actor(npz: str | Path) -> list[tuple[np.ndarray, np.ndarray, str]]:
+    """The layers (w, b, activation) of an `actor.npz` (`w<k>`, `b<k>`, `act<k>`), read
+    without unpickling; ValueError when it is not a chain of matching layers. The PPO and
+    MAPPO checkpoints share this format."""
+    return _load_actor(npz)[0]
 
 
 def _read_actor(npz: Path) -> tuple[str, list[tuple[np.ndarray, np.ndarray, str]]]:
     """The zip sha256 an `actor.npz` was exported from, and its layers (no unpickling)."""
-    layers = read_actor(npz)
-    try:
-        with np.load(npz, allow_pickle=False) as data:
-            tag = str(data["sha256"])
-    except Exception as exc:  # noqa: BLE001 - no tag
-        raise ValueError(f"{npz}: not a readable actor.npz ({type(exc).__name__}: {exc})") from exc
+    layers, tag = _load_actor(npz)
+    if tag is None:
+        raise ValueError(f"{npz}: not a readable actor.npz (no sha256 tag)")
     return tag, layers
 
 

@@ -157,7 +157,7 @@ def test_a_fast_diff_drive_robot_stays_behind_the_walls(dt: float) -> None:
     """Found by the fuzz run: a diff-drive body's velocity was set outright at every substep
     (contact impulses discarded) and pymunk's 0.1 m slop let it sink, so a fast one (2 m/s,
     radius 0.1 m) drove through walls. The velocity change per substep is now capped and the
-    slop is 0.01 m (docs/decisions.md, 'Fuzzing')."""
+    slop is 0.03 m (docs/decisions.md, 'Fuzzing')."""
     robot = {"model": "diff_drive", "shape": "circle", "radius": 0.1, "max_speed": 2.0,
              "max_accel": 8.0, "max_omega": 3.0}
     env = mrenv.parallel_env("intersection", num_robots=1, robot=robot, max_cycles=200, dt=dt,
