@@ -12,8 +12,11 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.config import PerceptionConfig
+from planner.kernels import unseen
 from planner.observation import EgoObservation
 from planner.perception import is_return, scan_points, scan_to_circles
+
+_NO_POINTS = np.zeros((0, 2))
 
 
 def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
@@ -52,19 +55,10 @@ class CircleMemory:
         now = ego.time - ego.lidar_age  # when this scan was taken
         old, seen = self._kept, self._kept_time
         keep = now - seen <= cfg.memory + 1e-9
-        if len(circles) and keep.any():  # covered by a current circle: seen again
-            d = np.hypot(old[:, None, 0] - circles[None, :, 0],
-                         old[:, None, 1] - circles[None, :, 1])
-            keep &= ~np.any(d + old[:, None, 2] <= circles[None, :, 2] + 0.1, axis=1)
-        if returns is not None and len(returns) and keep.any():  # the scan sees it now
-            d = np.hypot(old[:, None, 0] - returns[None, :, 0],
-                         old[:, None, 1] - returns[None, :, 1])
-            keep &= ~np.any(d <= old[:, None, 2], axis=1)
-        present = peers.present
-        if keep.any() and present.any():  # a peer stands where it was seen
-            pc, pr = peers.positions[present], peers.radii[present]
-            d = np.hypot(old[:, None, 0] - pc[None, :, 0], old[:, None, 1] - pc[None, :, 1])
-            keep &= ~np.any(d < pr[None, :] + old[:, None, 2] + 0.3, axis=1)
+        if keep.any():
+            present = peers.present
+            unseen(old, circles, _NO_POINTS if returns is None else returns,
+                   peers.positions[present], peers.radii[present], keep)
         if keep.any():
             merged = np.vstack((circles, old[keep]))
             times = np.concatenate((np.full(len(circles), now), seen[keep]))

@@ -1,7 +1,7 @@
 """Lidar scan -> obstacle circles (paper section IV, eq. 1).
 
 `scan_to_circles` is the composition of five stages, each a public function with a small frozen
-result, vectorised over the rays (no Python loop over points or clusters):
+result; their loops are compiled (`planner.kernels`):
 
 1. `cluster_scan`. Points by eq. 1: ``x = x_ego + l cos(theta), y = y_ego + l sin(theta)``
    with ``theta`` the world angle of the ray (heading + ray angle). A range ``>= 0.999
@@ -38,6 +38,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from planner import kernels
 
 __all__ = [
     "CircleFits",
@@ -92,34 +94,6 @@ def _scan_arrays(ranges: np.ndarray, angles: np.ndarray) -> tuple[np.ndarray, np
     if ranges.shape != angles.shape:
         raise ValueError(f"ranges {ranges.shape} and angles {angles.shape} differ")
     return ranges, angles
-
-
-def _runs(hit, points, full_circle, split_jump, bridge=0):
-    """Hit indices in cluster order, continuation flags between them, and whether rotated.
-    Two returns continue a run across at most `bridge` no-returns between them."""
-    idx = np.flatnonzero(hit)
-    n = idx.size
-    if n == 0:
-        return idx, np.zeros(0, dtype=bool), False
-    P = points[idx]
-    jump = np.hypot(*(P[1:] - P[:-1]).T)
-    cont = (idx[1:] - idx[:-1] <= 1 + bridge) & (jump <= split_jump)
-    R = hit.shape[0]
-    rotated = False
-    if (
-        full_circle
-        and n > 1
-        and hit[0]
-        and hit[R - 1]
-        and not cont.all()
-        and math.hypot(*(points[R - 1] - points[0])) <= split_jump
-    ):
-        j = int(np.flatnonzero(~cont)[-1])  # last break: the last run starts at j + 1
-        s = j + 1
-        idx = np.concatenate((idx[s:], idx[:s]))
-        cont = np.concatenate((cont[s:], [True], cont[:j]))
-        rotated = True
-    return idx, cont, rotated
 
 
 @dataclass(frozen=True)
@@ -188,22 +162,18 @@ def cluster_scan(
         rays = np.argsort(angles, kind="stable")
         ranges, angles = ranges[rays], angles[rays]
     hit = is_return(ranges, max_range)
-    if hit.any():
-        points = scan_points(ranges, angles, position, heading)
-        full = _is_full_circle(angles) if wrap is None else bool(wrap)
-        idx, cont, _ = _runs(hit, points, full, float(split_jump), int(bridge))
-        starts = np.concatenate(([True], ~cont))
-        points = points[idx]
-    else:  # no returns: no clusters
-        idx, cont, starts, points = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=bool),
-                                     np.zeros(0, dtype=bool), np.zeros((0, 2)))
-    first = np.flatnonzero(starts)
-    stop = np.empty_like(first)
-    stop[:-1] = first[1:]
-    stop[-1:] = idx.size
+    points = scan_points(ranges, angles, position, heading)
+    full = _is_full_circle(angles) if wrap is None else bool(wrap)
+    R = ranges.size
+    idx, cont, starts, label, first, stop = (np.empty(R, dtype=np.int64), np.empty(R, dtype=bool),
+                                             np.empty(R, dtype=bool),
+                                             *(np.empty(R, dtype=np.int64) for _ in range(3)))
+    n, k = kernels.cluster_runs(hit, points, full, float(split_jump), int(bridge), idx, cont,
+                                starts, label, first, stop)
+    idx = idx[:n]
     return ScanClusters(
-        points=points, ranges=ranges[idx], rays=rays[idx], cont=cont, starts=starts,
-        label=np.cumsum(starts) - 1, first=first, stop=stop, origin=position,
+        points=points[idx], ranges=ranges[idx], rays=rays[idx], cont=cont[:max(n - 1, 0)],
+        starts=starts[:n], label=label[:n], first=first[:k], stop=stop[:k], origin=position,
         ray_step=_mean_step(angles), n_rays=int(ranges.size),
     )
 
@@ -223,7 +193,7 @@ def fit_circles(
     fit_tol: float = 0.02,
     min_fit_points: int = 5,
 ) -> CircleFits:
-    """Stage 2: Bullock's centred Kasa circle fit of every cluster, vectorised over clusters.
+    """Stage 2: Bullock's centred Kasa circle fit of every cluster.
 
     A fit is kept (``fitted``) for a round object seen from outside: ``>= min_fit_points``
     points (at least 3), rms residual ``<= fit_tol``, radius ``<= max_fit_radius`` and ``<=``
@@ -233,42 +203,11 @@ def fit_circles(
     K = clusters.n_clusters
     if K == 0:
         return CircleFits(np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=bool))
-    P, lab, first, counts = clusters.points, clusters.label, clusters.first, clusters.counts
-    position = clusters.origin
-    N = P.shape[0]
-    mean = np.add.reduceat(P, first, axis=0) / counts[:, None]
-    U = P - mean[lab]
-    u, v = U[:, 0], U[:, 1]
-    uu, vv, uv = u * u, v * v, u * v
-    terms = np.empty((N, 5))
-    terms[:, 0], terms[:, 1], terms[:, 2] = uu, vv, uv
-    np.multiply(uu + vv, u, out=terms[:, 3])
-    np.multiply(uu + vv, v, out=terms[:, 4])
-    sums = np.add.reduceat(terms, first)
-    Suu, Svv, Suv, Ru, Rv = sums.T
-    det = Suu * Svv - Suv * Suv
-    scale = (Suu + Svv) ** 2
-    ok_det = det > 1e-9 * scale  # collinear points: no circle
-    safe_det = np.where(ok_det, det, 1.0)
-    uc = 0.5 * (Ru * Svv - Rv * Suv) / safe_det
-    vc = 0.5 * (Rv * Suu - Ru * Suv) / safe_det
-    fit_r = np.sqrt(uc * uc + vc * vc + (Suu + Svv) / counts)
-    fit_c = mean.copy()
-    fit_c[:, 0] += uc
-    fit_c[:, 1] += vc
-    dist_fit = np.hypot(*(P - fit_c[lab]).T)
-    rms = np.sqrt(np.add.reduceat((dist_fit - fit_r[lab]) ** 2, first) / counts)
-    behind = np.hypot(*(fit_c - position).T) > np.hypot(*(mean - position).T)
-    span = np.hypot(*(P[clusters.stop - 1] - P[first]).T)
-    fitted = (
-        ok_det
-        & (counts >= max(int(min_fit_points), 3))
-        & (fit_r <= max_fit_radius)
-        & (fit_r <= span)
-        & (rms <= fit_tol)
-        & behind
-    )
-    return CircleFits(center=fit_c, radius=fit_r, fitted=fitted)
+    center, radius, fitted = np.empty((K, 2)), np.empty(K), np.empty(K, dtype=bool)
+    kernels.fit_circles(clusters.points, clusters.first, clusters.stop, clusters.origin,
+                        float(max_fit_radius), float(fit_tol), int(min_fit_points), center,
+                        radius, fitted)
+    return CircleFits(center=center, radius=radius, fitted=fitted)
 
 
 @dataclass(frozen=True)
@@ -307,51 +246,15 @@ def cover_clusters(
     if N == 0:
         z = np.zeros(0, dtype=np.int64)
         return Circles(np.zeros((0, 2)), np.zeros(0), z, z, z)
-    P, lab, first, cont = clusters.points, clusters.label, clusters.first, clusters.cont
-    position = clusters.origin
-    fitted = fits.fitted
-    # Half the spacing between neighbouring ray end points, per point (pads the cover circles).
-    pad_pt = (0.5 * clusters.ray_step) * clusters.ranges
-
-    seg = np.hypot(*(P[1:] - P[:-1]).T) * cont  # 0 across cluster boundaries
-    arc = np.concatenate(([0.0], np.cumsum(seg)))
-    arc -= arc[first][lab]  # arc length from the cluster's first point
-    if max_cluster_length > 0:
-        total = np.maximum.reduceat(arc, first)
-        n_pieces = np.maximum(np.ceil(total / max_cluster_length - 1e-9), 1.0)
-        n_pieces = np.where(fitted, 1.0, n_pieces)
-        piece_len = np.where(total > 0, total / n_pieces, 1.0)
-        piece = np.minimum(np.floor(arc / piece_len[lab]), n_pieces[lab] - 1).astype(np.int64)
-    else:
-        piece = np.zeros(N, dtype=np.int64)
-    new = clusters.starts.copy()
-    new[1:] |= piece[1:] != piece[:-1]
-    sub = np.cumsum(new) - 1  # circle index of each point
-    sfirst = np.flatnonzero(new)
-    slast = np.empty_like(sfirst)
-    slast[:-1] = sfirst[1:] - 1
-    slast[-1] = N - 1
-    s_cluster = lab[sfirst]
-    s_fitted = fitted[s_cluster]
-
-    center = 0.5 * (P[sfirst] + P[slast])
-    # The sensor sees only the front of an object: move a piece's centre behind it by half its
-    # chord. For a straight wall piece of chord L the cover circle then protrudes
-    # ~0.21 L in front of the wall instead of L / 2 (so waypoints 0.5 m off a wall stay
-    # reachable when obstacles also bound the safe region).
-    # The push is along the chord's normal on the far side (a wall seen at a grazing angle is
-    # pushed into the wall, not along the ray).
-    ch = P[slast] - P[sfirst]
-    chord = np.hypot(ch[:, 0], ch[:, 1])
-    normal = np.column_stack((-ch[:, 1], ch[:, 0])) / np.maximum(chord, 1e-9)[:, None]
-    side = np.sign(np.einsum("ka,ka->k", normal, center - position))
-    center = center + (0.5 * chord * np.where(side == 0, 1.0, side))[:, None] * normal
-    center[s_fitted] = fits.center[s_cluster[s_fitted]]
-    cover = np.maximum.reduceat(np.hypot(*(P - center[sub]).T), sfirst)
-    pad = np.maximum.reduceat(pad_pt, sfirst)
-    radius = np.where(s_fitted, np.maximum(fits.radius[s_cluster], cover), cover + pad)
-    return Circles(center=center, radius=radius, start=sfirst, stop=slast + 1,
-                   cluster=s_cluster)
+    center, radius = np.empty((N, 2)), np.empty(N)
+    start, stop, cluster = (np.empty(N, dtype=np.int64) for _ in range(3))
+    m = kernels.cover_clusters(
+        clusters.points, clusters.ranges, clusters.cont, clusters.starts, clusters.label,
+        clusters.first, clusters.stop, clusters.origin, float(clusters.ray_step),
+        float(max_cluster_length), fits.center, fits.radius, fits.fitted, center, radius, start,
+        stop, cluster)
+    return Circles(center=center[:m], radius=radius[:m], start=start[:m], stop=stop[:m],
+                   cluster=cluster[:m])
 
 
 def drop_peers(
@@ -369,12 +272,10 @@ def drop_peers(
     pr = np.zeros(pc.shape[0])
     if peer_radii is not None:
         pr[:] = np.asarray(peer_radii, dtype=np.float64).reshape(-1)
-    P = clusters.points
-    d = np.hypot(P[:, None, 0] - pc[None, :, 0], P[:, None, 1] - pc[None, :, 1])
-    near = (d <= pr[None, :] + peer_margin).any(axis=1)
-    # points off every peer before each index: a circle is on a peer when it has none of them
-    off = np.concatenate(([0], np.cumsum(~near)))
-    return circles.take(off[circles.stop] != off[circles.start])
+    keep = np.empty(len(circles), dtype=bool)
+    kernels.off_peers(clusters.points, circles.start, circles.stop, pc, pr, float(peer_margin),
+                      keep)
+    return circles.take(keep)
 
 
 def keep_nearest(circles: Circles, position: np.ndarray, max_circles: int) -> Circles:

@@ -16,6 +16,7 @@ import numpy as np
 from planner import constraints as K
 from planner.bezier import PiecewiseBezier
 from planner.config import RegionConfig
+from planner.kernels import slide_planes
 from planner.observation import EgoObservation
 from planner.polynomial import TrajectoryBasis
 from planner.prediction import predict_peers
@@ -180,73 +181,31 @@ class BufferedRegions(_Hyperplanes):
 
     def _slide(self, ego: EgoObservation, now: np.ndarray, static: Regions) -> Regions | None:
         """`static` with the peer faces of sliding pairs replaced by the sliding planes (None
-        if none slides): at sample time t_k each bisects the ego's constant-velocity prediction
-        at w_own t_k and the peer's at w_peer t_k (`_slide_weights`; both 0: the static
-        plane)."""
-        peers = ego.peers
-        p, v = np.asarray(ego.position, np.float64), np.asarray(ego.velocity, np.float64)
-        gap = now - p  # (K, 2)
-        r_sum = peers.radii + ego.radius + self.cfg.safety_margin
-        pv = peers.velocities  # the constant-velocity model
-        w_own, w_peer = self._slide_weights(gap, v, pv, r_sum)
-        fade = np.clip(1.0 - peers.ages / self.SLIDE_MAX_AGE, 0.0, 1.0)
-        w_own, w_peer = w_own * fade, w_peer * fade
-        k = np.flatnonzero(peers.present & ((w_own > 0.0) | (w_peer > 0.0)))
-        if not len(k):
-            return None
-        own = p + (w_own[k, None] * self.ts)[..., None] * v  # (k, S, 2)
-        other = now[k, None, :] + (w_peer[k, None] * self.ts)[..., None] * pv[k, None, :]
-        diff = other - own
-        n = diff / np.hypot(diff[..., 0], diff[..., 1])[..., None]
-        mid = 0.5 * (other + own)
-        off = np.einsum("ksa,ksa->ks", n, mid) - 0.5 * r_sum[k, None]
-        A, b = static.A.copy(), static.b.copy()
-        A[:, k] = n.transpose(1, 0, 2)
-        b[:, k] = off.T
-        return Regions(A, b, static)
+        if none slides; `kernels.slide_planes`).
 
-    def _slide_weights(self, gap: np.ndarray, v: np.ndarray, pv: np.ndarray,
-                       r_sum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per peer, how far (0..1) the ego's and the peer's predictions slide the plane.
-
-        'predicted': both min(c / `SLIDE_RAMP`, 1), c the free gap the two constant-velocity
-        predictions keep at their closest approach within the horizon (0 when they would
-        touch): the plane moves continuously from the static one to the fully sliding one as a
-        pair's encounter becomes a clear pass. 'priority' adds, for a pair that would not pass
-        clear, right of way to the robot whose own prediction passes farther from where the
-        other is now (the one nearer the crossing): its prediction slides the plane while the
-        other's is held, so the other waits. It is used only where the two weighted
-        predictions keep r_sum apart at every sample.
+        At sample time t_k a sliding plane bisects the ego's constant-velocity prediction at
+        w_own t_k and the peer's at w_peer t_k. 'predicted': both weights min(c / `SLIDE_RAMP`,
+        1), c the free gap the two predictions keep at their closest approach within the
+        horizon (0 when they would touch): the plane moves continuously from the static one to
+        the fully sliding one as a pair's encounter becomes a clear pass. 'priority' adds, for
+        a pair that would not pass clear, right of way to the robot whose own prediction passes
+        farther from where the other is now (the one nearer the crossing): its prediction
+        slides the plane while the other's is held, so the other waits. It is used only where
+        the two weighted predictions keep r_sum apart at every sample. Both weights fade to 0
+        as the peer's message ages to `SLIDE_MAX_AGE`.
 
         Both robots compute the same weights from the same two states (every quantity is
         symmetric under swapping them), so the planes stay reciprocal. With the predictions
         r_sum apart the normals are defined and never flip, and each robot's own weighted
         prediction stays inside its half."""
-        T = self.ts[-1]
-        w = np.clip(_closest_gap(gap, pv - v, r_sum, T) / self.SLIDE_RAMP, 0.0, 1.0)
-        if self.slide != "priority":
-            return w, w
-        c_own = _closest_gap(gap, -v, r_sum, T)  # the ego's prediction past the peer now
-        c_peer = _closest_gap(gap, pv, r_sum, T)
-        lead = np.clip((c_own - c_peer) / self.SLIDE_RAMP, -1.0, 1.0)
-        w_own = np.maximum(w, np.clip(c_own / self.SLIDE_RAMP, 0.0, 1.0) * np.maximum(lead, 0.0))
-        w_peer = np.maximum(w, np.clip(c_peer / self.SLIDE_RAMP, 0.0, 1.0)
-                            * np.maximum(-lead, 0.0))
-        # keep the right of way only where the weighted predictions stay r_sum apart
-        rel = gap[:, None, :] + self.ts[None, :, None] * (
-            w_peer[:, None, None] * pv[:, None, :] - w_own[:, None, None] * v[None, None, :])
-        clear = np.hypot(rel[..., 0], rel[..., 1]).min(axis=1) >= r_sum
-        return np.where(clear, w_own, w), np.where(clear, w_peer, w)
-
-
-def _closest_gap(gap: np.ndarray, dv: np.ndarray, r_sum: np.ndarray, T: float) -> np.ndarray:
-    """Free gap (distance - r_sum) at the closest approach within [0, T] of two points
-    `gap (K, 2)` apart whose difference moves at `dv (K, 2)` (or (2,))."""
-    dv = np.broadcast_to(dv, gap.shape)
-    dv2 = np.einsum("ka,ka->k", dv, dv)
-    t_c = np.clip(-np.einsum("ka,ka->k", gap, dv) / np.maximum(dv2, 1e-12), 0.0, T)
-    closest = gap + t_c[:, None] * dv
-    return np.hypot(closest[:, 0], closest[:, 1]) - r_sum
+        peers = ego.peers
+        r_sum = peers.radii + ego.radius + self.cfg.safety_margin
+        A, b = static.A.copy(), static.b.copy()
+        slid = slide_planes(np.asarray(ego.position, np.float64),
+                            np.asarray(ego.velocity, np.float64), np.ascontiguousarray(now),
+                            peers.velocities, r_sum, peers.ages, peers.present, self.ts,
+                            self.SLIDE_RAMP, self.SLIDE_MAX_AGE, self.slide == "priority", A, b)
+        return Regions(A, b, static) if slid else None
 
 
 class RegionRows(Protocol):

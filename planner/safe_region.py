@@ -43,12 +43,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.kernels import anchor_planes, half_planes
+
 __all__ = ["MODES", "SafeRegionInfo", "contains", "face_count", "path_anchors",
            "safe_polytopes", "segment_polytopes"]
 
 MODES = ("supporting", "buffered")
 _BOX = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-_TINY = 1e-9
+_NO_POINT = np.zeros(2)
 
 
 @dataclass
@@ -63,60 +65,9 @@ class SafeRegionInfo:
         return bool(self.relaxed.any())
 
 
-def _planes(ref, centers, radii, ok, ego_radius, mode, cur, margin, anchor):
-    """Normals (S, J, 2), offsets (S, J), relaxed and degenerate flags for J discs.
-
-    A disc centred on the reference point takes its normal from ``anchor`` (the current
-    position) toward the disc, or +x if that is degenerate too.
-    """
-    diff = centers - ref[:, None, :]  # (S, J, 2)
-    d = np.hypot(diff[..., 0], diff[..., 1])
-    degenerate = ok & (d <= _TINY)
-    n = diff / np.maximum(d, _TINY)[..., None]
-    if degenerate.any():
-        alt = centers - anchor
-        da = np.hypot(alt[..., 0], alt[..., 1])
-        alt_n = np.where((da > _TINY)[..., None], alt / np.maximum(da, _TINY)[..., None], _BOX[0])
-        n = np.where(degenerate[..., None], alt_n, n)
-    r_sum = radii + ego_radius  # (S, J) or (J,)
-    n_c = np.einsum("sja,sja->sj", n, centers)
-    n_p = np.einsum("sja,sa->sj", n, ref)
-    if mode == "supporting":
-        off = n_c - r_sum
-    else:
-        off = 0.5 * (n_p + n_c) - 0.5 * r_sum
-    need = n_p + margin
-    if cur is not None:
-        need = np.maximum(need, n @ cur + margin)
-    relaxed = ok & (off < need)
-    off = np.where(relaxed, need, off)
-    n = np.where(ok[..., None], n, 0.0)
-    off = np.where(ok, off, np.inf)
-    return n, off, relaxed, degenerate
-
-
 def face_count(num_peers: int, max_obstacles: int, reach: float | None) -> int:
     """Faces per polytope of `safe_polytopes`: peers, obstacle slots, the box (if `reach`)."""
     return num_peers + max_obstacles + (0 if reach is None else len(_BOX))
-
-
-def _anchored(n, off, rel, circles, anchors, ego_radius, ref, cur, margin):
-    """Obstacle planes with normals from `anchors` where they keep `ref` and `cur` inside."""
-    diff = circles[:, :2] - np.asarray(anchors, dtype=np.float64).reshape(-1, 2)  # (M, 2)
-    d = np.hypot(diff[:, 0], diff[:, 1])
-    na = diff / np.maximum(d, _TINY)[:, None]
-    off_a = np.einsum("ma,ma->m", na, circles[:, :2]) - circles[:, 2] - ego_radius
-    worst = (ref @ na.T).max(axis=0)  # (M,) the reference point nearest each plane
-    if cur is not None:
-        worst = np.maximum(worst, na @ cur)
-    use = (d > _TINY) & (worst + margin <= off_a)
-    if not use.any():
-        return n, off, rel
-    S = n.shape[0]
-    n = np.where(use[None, :, None], na[None], n)
-    off = np.where(use[None, :], np.broadcast_to(off_a, (S, len(off_a))), off)
-    rel = rel & ~use[None, :]
-    return n, off, rel
 
 
 def path_anchors(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
@@ -179,26 +130,24 @@ def safe_polytopes(
     relaxed = np.zeros((S, F), dtype=bool)
     degenerate = np.zeros((S, F), dtype=bool)
     margin = float(feasibility_margin)
-    anchor = ref[0] if cur is None else cur
+    anchor = np.ascontiguousarray(ref[0]) if cur is None else cur
 
+    cur_arr = _NO_POINT if cur is None else cur
+    buffered = mode == "buffered"
     if K:
         ok = mask.T & np.isfinite(pc).all(axis=-1).T  # (S, K)
-        centers = np.where(ok[..., None], pc.transpose(1, 0, 2), ref[:, None, :] + 1.0)
-        n, off, rel, deg = _planes(
-            ref, centers, radii[None, :], ok, ego_radius, mode, cur, margin, anchor
-        )
-        A[:, :K], b[:, :K], relaxed[:, :K], degenerate[:, :K] = n, off, rel, deg
+        half_planes(ref, np.ascontiguousarray(pc.transpose(1, 0, 2)), radii, ok,
+                    float(ego_radius), buffered, cur_arr, cur is not None, margin, anchor,
+                    A, b, relaxed, degenerate, 0)
     if M:
-        ok = np.ones((S, M), dtype=bool)
-        centers = np.repeat(circles[None, :, :2], S, axis=0)
-        n, off, rel, deg = _planes(
-            ref, centers, circles[None, :, 2], ok, ego_radius, "supporting", cur, margin, anchor
-        )
+        centers = np.ascontiguousarray(np.broadcast_to(circles[None, :, :2], (S, M, 2)))
+        half_planes(ref, centers, np.ascontiguousarray(circles[:, 2]), np.ones((S, M), bool),
+                    float(ego_radius), False, cur_arr, cur is not None, margin, anchor,
+                    A, b, relaxed, degenerate, K)
         if obstacle_anchors is not None:
-            n, off, rel = _anchored(n, off, rel, circles, obstacle_anchors, ego_radius, ref, cur,
-                                    margin)
-        sl = slice(K, K + M)
-        A[:, sl], b[:, sl], relaxed[:, sl], degenerate[:, sl] = n, off, rel, deg
+            anchor_planes(circles, np.asarray(obstacle_anchors, dtype=np.float64).reshape(M, 2),
+                          float(ego_radius), ref, cur_arr, cur is not None, margin, A, b,
+                          relaxed, K)
     if n_box:
         A[:, F - 4 :] = _BOX
         b[:, F - 4 :] = _BOX @ anchor + float(reach)

@@ -7,6 +7,11 @@ reproducible only to its tolerance (see the recorder; measured up to 6e-7 betwee
 its cases must match to 1e-5 in plans and actions and exactly in fallbacks and trackers; a failed
 QP may be reported as infeasible in one run and as hitting the iteration limit in the other.
 `paper_holonomic_daqp` walks the whole fallback ladder bit for bit.
+
+`best_deadlock_swap`'s coefficients were replayed again on its recorded observations when the
+safe regions became compiled loops (`planner.kernels`): one plane offset moved by 1 ulp (the
+numpy code's 2-vector matmul went through OpenBLAS's fused multiply-add), the plans by up to
+4e-12; its actions and stats stayed bit for bit.
 """
 
 from __future__ import annotations

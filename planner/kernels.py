@@ -1,0 +1,363 @@
+"""Compiled (numba, `cache=True`) loops of the planner's per-cycle geometry.
+
+Each kernel is the only implementation of its step; the public functions that call it
+(`safe_region.safe_polytopes`, `regions.BufferedRegions`, the `perception` stages) keep the
+documentation of the maths. Vectorised numpy spent most of these steps' time in the overhead
+of small array operations (tens of calls of a few microseconds each, per cycle): as loops they
+cost a few microseconds in all. Kernels write into `out` arguments.
+
+Each kernel has one explicit signature (any array layout), so it is compiled, or loaded from
+`planner/__pycache__`, when this module is imported, not at its first call: loading them there
+took ~20 ms, which made every process's first decision late.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import types as nt
+
+_JIT = {"cache": True, "nogil": True, "boundscheck": False, "error_model": "numpy"}
+f8, i8, b1 = nt.float64, nt.int64, nt.boolean
+
+
+def _array(dtype: nt.Type, ndim: int, readonly: bool) -> nt.Array:
+    return nt.Array(dtype, ndim, "A", readonly=readonly)
+
+
+# inputs (readonly: any array, writeable or not) and outputs, in any layout
+R1, R2, R3 = (_array(f8, d, True) for d in (1, 2, 3))
+RB1, RB2, RI1 = _array(b1, 1, True), _array(b1, 2, True), _array(i8, 1, True)
+W1, W2, W3 = (_array(f8, d, False) for d in (1, 2, 3))
+WB1, WB2, WI1 = _array(b1, 1, False), _array(b1, 2, False), _array(i8, 1, False)
+TINY = 1e-9  # a distance below which a normal is undefined
+
+
+@numba.njit(nt.void(R2, R3, R1, RB2, f8, b1, R1, b1, f8, R1, W3, W2, WB2, WB2, i8), **_JIT)
+def half_planes(ref, centers, radii, ok, ego_radius, buffered, cur, has_cur, margin, anchor,
+                A, b, relaxed, degenerate, j0):  # pragma: no cover - compiled
+    """One plane per sample s and disc j (`centers` (S, J, 2), `radii` (J,), `ok` (S, J))
+    into faces j0 + j of `A` (S, F, 2), `b`, `relaxed`, `degenerate` (S, F): the normal from
+    `ref[s]` to the disc (from `anchor` if the disc sits on `ref[s]`, else +x), the supporting
+    or (`buffered`) halved offset, moved back to keep `ref[s]` (and `cur`) `margin` inside.
+    A disc not `ok` gets the zero face with b = inf."""
+    S, J = ok.shape
+    for s in range(S):
+        for j in range(J):
+            f = j0 + j
+            if not ok[s, j]:
+                A[s, f, 0] = 0.0
+                A[s, f, 1] = 0.0
+                b[s, f] = np.inf
+                relaxed[s, f] = False
+                degenerate[s, f] = False
+                continue
+            cx, cy = centers[s, j, 0], centers[s, j, 1]
+            dx, dy = cx - ref[s, 0], cy - ref[s, 1]
+            d = math.hypot(dx, dy)
+            deg = d <= TINY
+            dm = max(d, TINY)
+            nx, ny = dx / dm, dy / dm
+            if deg:
+                ax, ay = cx - anchor[0], cy - anchor[1]
+                da = math.hypot(ax, ay)
+                if da > TINY:
+                    nx, ny = ax / da, ay / da
+                else:
+                    nx, ny = 1.0, 0.0
+            r_sum = radii[j] + ego_radius
+            n_c = nx * cx + ny * cy
+            n_p = nx * ref[s, 0] + ny * ref[s, 1]
+            off = 0.5 * (n_p + n_c) - 0.5 * r_sum if buffered else n_c - r_sum
+            need = n_p + margin
+            if has_cur:
+                need = max(need, nx * cur[0] + ny * cur[1] + margin)
+            rel = off < need
+            A[s, f, 0] = nx
+            A[s, f, 1] = ny
+            b[s, f] = need if rel else off
+            relaxed[s, f] = rel
+            degenerate[s, f] = deg
+
+
+@numba.njit(nt.void(R2, R2, f8, R2, R1, b1, f8, W3, W2, WB2, i8), **_JIT)
+def anchor_planes(circles, anchors, ego_radius, ref, cur, has_cur, margin, A, b, relaxed,
+                  j0):  # pragma: no cover - compiled
+    """Obstacle faces j0 + m re-planed with the normal from `anchors[m]` to circle m, at every
+    sample, where that plane keeps every `ref` point (and `cur`) `margin` inside."""
+    S = ref.shape[0]
+    for m in range(circles.shape[0]):
+        dx, dy = circles[m, 0] - anchors[m, 0], circles[m, 1] - anchors[m, 1]
+        d = math.hypot(dx, dy)
+        if d <= TINY:
+            continue
+        nx, ny = dx / d, dy / d
+        off = nx * circles[m, 0] + ny * circles[m, 1] - circles[m, 2] - ego_radius
+        worst = -np.inf
+        for s in range(S):
+            worst = max(worst, nx * ref[s, 0] + ny * ref[s, 1])
+        if has_cur:
+            worst = max(worst, nx * cur[0] + ny * cur[1])
+        if worst + margin > off:
+            continue
+        for s in range(S):
+            A[s, j0 + m, 0] = nx
+            A[s, j0 + m, 1] = ny
+            b[s, j0 + m] = off
+            relaxed[s, j0 + m] = False
+
+
+@numba.njit(f8(f8, f8, f8, f8, f8, f8), **_JIT)
+def closest_gap(gx, gy, dx, dy, r_sum, T):  # pragma: no cover - compiled
+    """Free gap (distance - r_sum) at the closest approach within [0, T] of two points
+    (gx, gy) apart whose difference moves at (dx, dy)."""
+    dv2 = dx * dx + dy * dy
+    t_c = min(max(-(gx * dx + gy * dy) / max(dv2, 1e-12), 0.0), T)
+    return math.hypot(gx + t_c * dx, gy + t_c * dy) - r_sum
+
+
+@numba.njit(f8(f8, f8), **_JIT)
+def _ramp(x, ramp):  # pragma: no cover - compiled
+    return min(max(x / ramp, 0.0), 1.0)
+
+
+@numba.njit(i8(R1, R1, R2, R2, R1, R1, RB1, R1, f8, f8, b1, W3, W2), **_JIT)
+def slide_planes(p, v, now, pv, r_sum, ages, present, ts, ramp, max_age, priority, A, b
+                 ):  # pragma: no cover - compiled
+    """Replace peer face k of `A` (S, F, 2), `b` (S, F) by its sliding plane wherever a weight
+    is positive (`regions.BufferedRegions._slide`); returns how many faces slide."""
+    T = ts[-1]
+    slid = 0
+    for k in range(now.shape[0]):
+        if not present[k]:
+            continue
+        gx, gy = now[k, 0] - p[0], now[k, 1] - p[1]
+        w = _ramp(closest_gap(gx, gy, pv[k, 0] - v[0], pv[k, 1] - v[1], r_sum[k], T), ramp)
+        w_own, w_peer = w, w
+        if priority:
+            c_own = closest_gap(gx, gy, -v[0], -v[1], r_sum[k], T)
+            c_peer = closest_gap(gx, gy, pv[k, 0], pv[k, 1], r_sum[k], T)
+            lead = min(max((c_own - c_peer) / ramp, -1.0), 1.0)
+            wo = max(w, _ramp(c_own, ramp) * max(lead, 0.0))
+            wp = max(w, _ramp(c_peer, ramp) * max(-lead, 0.0))
+            clear = True
+            for s in range(ts.shape[0]):
+                rx = gx + ts[s] * (wp * pv[k, 0] - wo * v[0])
+                ry = gy + ts[s] * (wp * pv[k, 1] - wo * v[1])
+                if math.hypot(rx, ry) < r_sum[k]:
+                    clear = False
+                    break
+            if clear:
+                w_own, w_peer = wo, wp
+        fade = min(max(1.0 - ages[k] / max_age, 0.0), 1.0)
+        w_own, w_peer = w_own * fade, w_peer * fade
+        if w_own <= 0.0 and w_peer <= 0.0:
+            continue
+        slid += 1
+        for s in range(ts.shape[0]):
+            ox, oy = p[0] + w_own * ts[s] * v[0], p[1] + w_own * ts[s] * v[1]
+            qx = now[k, 0] + w_peer * ts[s] * pv[k, 0]
+            qy = now[k, 1] + w_peer * ts[s] * pv[k, 1]
+            dx, dy = qx - ox, qy - oy
+            d = math.hypot(dx, dy)
+            nx, ny = dx / d, dy / d
+            A[s, k, 0] = nx
+            A[s, k, 1] = ny
+            b[s, k] = nx * (0.5 * (qx + ox)) + ny * (0.5 * (qy + oy)) - 0.5 * r_sum[k]
+    return slid
+
+
+@numba.njit(nt.void(R2, RI1, RI1, R1, f8, f8, i8, W2, W1, WB1), **_JIT)
+def fit_circles(P, first, stop, origin, max_fit_radius, fit_tol, min_points, center, radius,
+                fitted):  # pragma: no cover - compiled
+    """Bullock's centred Kasa fit of each cluster's points P[first[k]:stop[k]] into
+    `center` (K, 2), `radius`, `fitted` (K,) (`perception.fit_circles`)."""
+    for k in range(first.shape[0]):
+        i0, i1 = first[k], stop[k]
+        n = i1 - i0
+        mx, my = 0.0, 0.0
+        for i in range(i0, i1):
+            mx += P[i, 0]
+            my += P[i, 1]
+        mx, my = mx / n, my / n
+        suu, svv, suv, ru, rv = 0.0, 0.0, 0.0, 0.0, 0.0
+        for i in range(i0, i1):
+            u, v = P[i, 0] - mx, P[i, 1] - my
+            uu, vv = u * u, v * v
+            suu += uu
+            svv += vv
+            suv += u * v
+            ru += (uu + vv) * u
+            rv += (uu + vv) * v
+        det = suu * svv - suv * suv
+        ok_det = det > 1e-9 * ((suu + svv) * (suu + svv))
+        safe_det = det if ok_det else 1.0
+        uc = 0.5 * (ru * svv - rv * suv) / safe_det
+        vc = 0.5 * (rv * suu - ru * suv) / safe_det
+        r = math.sqrt(uc * uc + vc * vc + (suu + svv) / n)
+        cx, cy = mx + uc, my + vc
+        sq = 0.0
+        for i in range(i0, i1):
+            e = math.hypot(P[i, 0] - cx, P[i, 1] - cy) - r
+            sq += e * e
+        rms = math.sqrt(sq / n)
+        behind = (math.hypot(cx - origin[0], cy - origin[1])
+                  > math.hypot(mx - origin[0], my - origin[1]))
+        span = math.hypot(P[i1 - 1, 0] - P[i0, 0], P[i1 - 1, 1] - P[i0, 1])
+        center[k, 0], center[k, 1], radius[k] = cx, cy, r
+        fitted[k] = (ok_det and n >= max(min_points, 3) and r <= max_fit_radius and r <= span
+                     and rms <= fit_tol and behind)
+
+
+@numba.njit(i8(R2, R1, RB1, RB1, RI1, RI1, RI1, R1, f8, f8, R2, R1, RB1, W2, W1, WI1, WI1,
+               WI1), **_JIT)
+def cover_clusters(P, ranges, cont, starts, label, first, stop, origin, ray_step,
+                   max_cluster_length, fit_center, fit_radius, fitted, center, radius, start,
+                   end, cluster):  # pragma: no cover - compiled
+    """The cover circles of the clusters (`perception.cover_clusters`) into `center` (N, 2),
+    `radius`, `start`, `end`, `cluster` (N,); returns how many."""
+    N = P.shape[0]
+    arc = np.empty(N)
+    arc[0] = 0.0
+    for i in range(N - 1):  # arc length along the points, not across cluster boundaries
+        seg = math.hypot(P[i + 1, 0] - P[i, 0], P[i + 1, 1] - P[i, 1]) if cont[i] else 0.0
+        arc[i + 1] = arc[i] + seg
+    piece = np.zeros(N, dtype=np.int64)
+    for k in range(first.shape[0]):
+        a0 = arc[first[k]]
+        total = -np.inf
+        for i in range(first[k], stop[k]):
+            arc[i] -= a0
+            total = max(total, arc[i])
+        if max_cluster_length > 0:
+            n_pieces = 1.0 if fitted[k] else max(math.ceil(total / max_cluster_length - 1e-9),
+                                                  1.0)
+            piece_len = total / n_pieces if total > 0 else 1.0
+            for i in range(first[k], stop[k]):
+                piece[i] = int(min(math.floor(arc[i] / piece_len), n_pieces - 1))
+    m = 0
+    i0 = 0
+    for i in range(1, N + 1):
+        if i < N and not starts[i] and piece[i] == piece[i - 1]:
+            continue
+        i1 = i - 1  # circle m covers points i0..i1
+        k = label[i0]
+        if fitted[k]:
+            cx, cy = fit_center[k, 0], fit_center[k, 1]
+        else:
+            # The sensor sees only the front of an object: the centre goes behind the piece by
+            # half its chord, along the chord's normal on the far side (a wall seen at a
+            # grazing angle is pushed into the wall, not along the ray). A straight piece of
+            # chord L then protrudes ~0.21 L in front of the wall instead of L / 2, so
+            # waypoints 0.5 m off a wall stay reachable when obstacles bound the regions.
+            cx, cy = 0.5 * (P[i0, 0] + P[i1, 0]), 0.5 * (P[i0, 1] + P[i1, 1])
+            hx, hy = P[i1, 0] - P[i0, 0], P[i1, 1] - P[i0, 1]
+            chord = math.hypot(hx, hy)
+            cm = max(chord, 1e-9)
+            nx, ny = -hy / cm, hx / cm
+            side = np.sign(nx * (cx - origin[0]) + ny * (cy - origin[1]))
+            push = 0.5 * chord * (1.0 if side == 0 else side)
+            cx, cy = cx + push * nx, cy + push * ny
+        cover, pad = -np.inf, -np.inf
+        for j in range(i0, i1 + 1):
+            cover = max(cover, math.hypot(P[j, 0] - cx, P[j, 1] - cy))
+            pad = max(pad, (0.5 * ray_step) * ranges[j])
+        center[m, 0], center[m, 1] = cx, cy
+        radius[m] = max(fit_radius[k], cover) if fitted[k] else cover + pad
+        start[m], end[m], cluster[m] = i0, i1 + 1, k
+        m += 1
+        i0 = i
+    return m
+
+
+@numba.njit(nt.void(R2, RI1, RI1, R2, R1, f8, WB1), **_JIT)
+def off_peers(P, start, stop, pc, pr, margin, keep):  # pragma: no cover - compiled
+    """keep[m]: whether some point of P[start[m]:stop[m]] lies farther than `margin` from every
+    peer disc (`pc` (K, 2), `pr` (K,))."""
+    for m in range(start.shape[0]):
+        keep[m] = False
+        for i in range(start[m], stop[m]):
+            near = False
+            for j in range(pc.shape[0]):
+                if math.hypot(P[i, 0] - pc[j, 0], P[i, 1] - pc[j, 1]) <= pr[j] + margin:
+                    near = True
+                    break
+            if not near:
+                keep[m] = True
+                break
+
+
+@numba.njit(nt.void(R2, R2, R2, R2, R1, WB1), **_JIT)
+def unseen(old, circles, returns, pc, pr, keep):  # pragma: no cover - compiled
+    """Clear keep[m] for each remembered circle `old[m]` (x, y, r) that a current circle covers
+    (with 0.1 m to spare), a current return lies in, or a peer disc (`pc`, `pr`) is within
+    0.3 m of (`obstacles.CircleMemory`)."""
+    for m in range(old.shape[0]):
+        if not keep[m]:
+            continue
+        x, y, r = old[m, 0], old[m, 1], old[m, 2]
+        for c in range(circles.shape[0]):
+            if math.hypot(x - circles[c, 0], y - circles[c, 1]) + r <= circles[c, 2] + 0.1:
+                keep[m] = False
+                break
+        if not keep[m]:
+            continue
+        for q in range(returns.shape[0]):
+            if math.hypot(x - returns[q, 0], y - returns[q, 1]) <= r:
+                keep[m] = False
+                break
+        if not keep[m]:
+            continue
+        for j in range(pc.shape[0]):
+            if math.hypot(x - pc[j, 0], y - pc[j, 1]) < pr[j] + r + 0.3:
+                keep[m] = False
+                break
+
+
+@numba.njit(nt.UniTuple(i8, 2)(RB1, R2, b1, f8, i8, WI1, WB1, WB1, WI1, WI1, WI1), **_JIT)
+def cluster_runs(hit, points, full_circle, split_jump, bridge, idx, cont, starts, label, first,
+                 stop):  # pragma: no cover - compiled
+    """The runs of returns (`perception.cluster_scan`): ray indices in cluster order into
+    `idx`, `cont` (point i + 1 continues point i's cluster), `starts`, `label` and each
+    cluster's `first` / `stop`; returns (points, clusters). Two returns continue a run across at
+    most `bridge` no-returns when they lie within `split_jump`; with `full_circle` a run
+    through the last and the first ray is one cluster, numbered 0."""
+    R = hit.shape[0]
+    n = 0
+    for r in range(R):
+        if hit[r]:
+            idx[n] = r
+            n += 1
+    if n == 0:
+        return 0, 0
+    breaks, last_break = 0, -1
+    for i in range(n - 1):
+        a, c = idx[i], idx[i + 1]
+        jump = math.hypot(points[c, 0] - points[a, 0], points[c, 1] - points[a, 1])
+        cont[i] = (c - a <= 1 + bridge) and (jump <= split_jump)
+        if not cont[i]:
+            breaks += 1
+            last_break = i
+    if (full_circle and n > 1 and hit[0] and hit[R - 1] and breaks > 0
+            and math.hypot(points[R - 1, 0] - points[0, 0],
+                           points[R - 1, 1] - points[0, 1]) <= split_jump):
+        s = last_break + 1  # the last run, from s on, continues into the first
+        idx[:n] = np.concatenate((idx[s:n], idx[:s]))
+        c0 = cont[: n - 1].copy()
+        cont[: n - 1 - s] = c0[s:]
+        cont[n - 1 - s] = True
+        cont[n - s: n - 1] = c0[: s - 1]
+    K = 0
+    for i in range(n):
+        starts[i] = i == 0 or not cont[i - 1]
+        if starts[i]:
+            if K:
+                stop[K - 1] = i
+            first[K] = i
+            K += 1
+        label[i] = K - 1
+    stop[K - 1] = n
+    return n, K
+
