@@ -54,9 +54,10 @@ _PROBE_CACHE: dict[Any, tuple[np.ndarray, np.ndarray, float, float]] = {}
 COMPILED = (os.environ.get("MRENV_COMPILED", "1") != "0"
             and importlib.util.find_spec("numba") is not None)
 """Whether new envs run the compiled (numba) step pieces: the lidar kernel (`mrenv.raycast`),
-the observation rows with the ideal link's peer rows, the reward terms, the holonomic dynamics
-and the waypoint distances (`mrenv.kernels`). The environment variable `MRENV_COMPILED=0` (or
-numba missing) selects the numpy code, which gives the same episodes."""
+the observation rows with the ideal link's peer rows, the reward terms, the holonomic dynamics,
+the waypoint distances and the actions' check and clip (`mrenv.kernels`). The environment
+variable `MRENV_COMPILED=0` (or numba missing) selects the numpy code, which gives the same
+episodes."""
 _OBS_OFFSETS = {"time": 0, "position": 1, "velocity": 3, "acceleration": 5, "heading": 7,
                 "omega": 9, "body": 10, "limits": 14, "waypoints": 18}
 """Where `mrenv.kernels.observation_rows` writes each field (the layout's first fields)."""
@@ -449,10 +450,10 @@ class MultiRobotEnv(ParallelEnv):
         self._term_table: np.ndarray | None = None  # the last step's reward terms (_rewards)
         self._scene: tuple | None = None  # see scene_primitives
         self._prev_dist = self._distance()
-        self.agents = list(self.possible_agents)
+        self._set_team()
         self.overlays = {}
         self._sense()
-        obs = self._observe(np.arange(n))
+        obs = self._observe(self._stepping)
         infos = {a: self._info(i, None) for i, a in enumerate(self.agents)}
         if self.render_mode == "human":
             self.render()
@@ -464,6 +465,10 @@ class MultiRobotEnv(ParallelEnv):
             raise ActionError(
                 f"actions must be a dict agent -> action, got {type(actions).__name__}"
             )
+        if list(actions) == self._names:  # the usual call: every active agent, in order
+            out = self._stack_actions(actions.values())
+            if out is not None:
+                return out
         if self._ignore_inactive and not self.active.all():  # drop finished robots' actions
             actions = {agent: act for agent, act in actions.items()
                        if agent not in self.agent_index or self.active[self.agent_index[agent]]}
@@ -503,6 +508,26 @@ class MultiRobotEnv(ParallelEnv):
             out[i] = a
         return np.clip(out, -1.0, 1.0)
 
+    def _stack_actions(self, values: Any) -> np.ndarray | None:
+        """The clipped (N, 2) actions from the actions of every active agent, in order; None
+        where one is not a finite pair of numbers (the slow path then names it)."""
+        try:
+            stacked = np.array(list(values), dtype=np.float64)
+        except (TypeError, ValueError):
+            return None
+        if stacked.shape != (len(self._stepping), 2):
+            return None
+        everyone = self._stepping is self._all_idx
+        out = stacked if everyone else np.zeros((self.n, 2))
+        if self._kernels is not None:  # the checks, the scatter and the clip in one loop
+            return out if self._kernels.clip_actions(stacked, self._stepping_arr, out) else None
+        if not np.isfinite(stacked).all():
+            return None
+        if not everyone:
+            out[self._stepping_arr] = stacked
+        # np.clip's values from two ufuncs (finite input), at half its overhead
+        return np.minimum(np.maximum(out, -1.0, out=out), 1.0, out=out)
+
     def step(self, actions: Mapping[str, Any]) -> tuple[
         dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
         dict[str, dict[str, Any]],
@@ -512,15 +537,13 @@ class MultiRobotEnv(ParallelEnv):
         if not self.agents:
             raise ActionError("step() called on a finished episode; call reset() first")
         acts = self._check_actions(actions)
-        stepping = self._all_idx if len(self.agents) == self.n else \
-            np.flatnonzero(self.active).tolist()
         self._simulate(acts)
         contacts = self._contacts()
         progress = self._tasks()
         terms, rewards = self._rewards(acts, contacts, progress)
         ends = self._terminations(contacts, progress)
         self._sense()
-        out = self._assemble(stepping, terms, rewards, ends, contacts)
+        out = self._assemble(terms, rewards, ends, contacts)
         self._retire(ends)
         if self.render_mode == "human":
             self.render()
@@ -581,13 +604,14 @@ class MultiRobotEnv(ParallelEnv):
     def _tasks(self) -> _Progress:
         """Advance every active robot past the waypoints it reached."""
         tasks = self.tasks
+        # only a running robot can reach a waypoint: one parked at its goal is never near
         if self._kernels is not None:
             dist_old = np.empty(self.n)
-            near = self._kernels.waypoint_distance(self.pos, self._target, self._max_tol,
-                                                   dist_old)
+            near = self._kernels.waypoint_distance(self.pos, self._target, self._running,
+                                                   self._max_tol, dist_old)
         else:
             dist_old = self._distance()
-            near = bool((dist_old <= self._max_tol).any())
+            near = bool(((dist_old <= self._max_tol) & self._running).any())
         self._moved_on = False
         if near:  # else no waypoint can be reached: nothing to update
             reached = tasks.update(self.pos, self.time, self.active, dist_old)
@@ -650,28 +674,30 @@ class MultiRobotEnv(ParallelEnv):
             truncated = np.zeros(self.n, dtype=bool)
         return _Ends(terminated, truncated)
 
-    def _assemble(self, stepping: list[int], terms: dict[str, np.ndarray],
-                  rewards_arr: np.ndarray, ends: _Ends, contacts: _Contacts) -> tuple[
+    def _assemble(self, terms: dict[str, np.ndarray], rewards_arr: np.ndarray, ends: _Ends,
+                  contacts: _Contacts) -> tuple[
         dict[str, np.ndarray], dict[str, float], dict[str, bool], dict[str, bool],
         dict[str, dict[str, Any]],
     ]:
-        """The per-agent dicts `step` returns, for the robots that stepped."""
-        obs = self._observe(stepping)
-        agents = self.possible_agents
-        steps = stepping
-        names = agents if steps is self._all_idx else [agents[i] for i in steps]
-        rewards_l = rewards_arr.tolist()
-        rewards = {a: rewards_l[i] for a, i in zip(names, steps)}
+        """The per-agent dicts `step` returns, for the robots that stepped (the team before
+        `_retire`)."""
+        steps, names = self._stepping, self._names
+        obs = self._observe(steps)
+        rewards = dict(zip(names, self._stepping_values(rewards_arr)))
         if ends is self._no_ends:
             terms_out = dict.fromkeys(names, False)
             truncs = dict.fromkeys(names, False)
         else:
-            term_l = ends.terminated.tolist()
-            trunc_l = ends.truncated.tolist()
-            terms_out = {a: term_l[i] for a, i in zip(names, steps)}
-            truncs = {a: trunc_l[i] for a, i in zip(names, steps)}
+            terms_out = dict(zip(names, self._stepping_values(ends.terminated)))
+            truncs = dict(zip(names, self._stepping_values(ends.truncated)))
         infos = self._infos(names, steps, terms, contacts)
         return obs, rewards, terms_out, truncs, infos
+
+    def _stepping_values(self, values: np.ndarray) -> list:
+        """The Python values of the stepping robots' entries of `values` (N,), in order."""
+        if self._stepping is self._all_idx:
+            return values.tolist()
+        return values[self._stepping_arr].tolist()
 
     def _retire(self, ends: _Ends) -> None:
         """Robots that ended leave `agents` and the physics."""
@@ -686,7 +712,18 @@ class MultiRobotEnv(ParallelEnv):
         self._state = None  # removal parks the bodies: read the state afresh
         self._scene = None  # and the lidar no longer sees them
         self._running = self.active & ~self.tasks.done
-        self.agents = [a for a in self.agents if self.active[self.agent_index[a]]]
+        self._set_team()
+
+    def _set_team(self) -> None:
+        """`agents` and what every step needs of them, kept until the team next changes:
+        the active robots' indices (`_all_idx` while all are), as an array and as names."""
+        if self.active.all():
+            self._stepping = self._all_idx
+        else:
+            self._stepping = np.flatnonzero(self.active).tolist()
+        self._stepping_arr = np.array(self._stepping, dtype=np.int64)
+        self.agents = [self.possible_agents[i] for i in self._stepping]
+        self._names = list(self.agents)  # `agents` is public: the step's keys are kept apart
 
     # --- sensing and observations -------------------------------------------------------------
     def scene_primitives(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -724,11 +761,12 @@ class MultiRobotEnv(ParallelEnv):
     def _sense(self) -> None:
         if self.lidar.due(self.time, self.scan_time):
             segs, so, circles, co = self.scene_primitives()
-            if self.active.all():  # owners are the robots' indices, as the scan numbers them
+            # the whole team: owners are the robots' indices, as the scan numbers them
+            if self._stepping is self._all_idx:
                 self.scan[:] = self.lidar.scan(self.pos, self.heading, segs, circles, so, co,
                                                self.np_random)
             else:
-                idx = np.flatnonzero(self.active)
+                idx = self._stepping_arr  # the active robots (the team changes after sensing)
                 if len(idx):
                     self.scan[idx] = self.lidar.scan(self.pos[idx], self.heading[idx], segs,
                                                      circles, so, co, self.np_random,
@@ -774,10 +812,7 @@ class MultiRobotEnv(ParallelEnv):
                                   self.time - self.scan_time, peers, peers is self._peer_shape,
                                   active, sending, self._extent, self._is_box, peer_age,
                                   self._obs_low, self._obs_high, o32)
-            agents = self.possible_agents
-            if idx is self._all_idx:
-                return dict(zip(agents, o32))
-            return {agents[i]: o32[i] for i in idx}
+            return self._keyed(idx, o32)
         lay, sl = self.layout, self.layout.slices
         o = self._obs_template.copy()  # body and limits never change
         o[:, sl["time"]] = self.time
@@ -796,8 +831,16 @@ class MultiRobotEnv(ParallelEnv):
         # and a robot pushed through a wall
         np.maximum(o, self._obs_low, out=o)
         np.minimum(o, self._obs_high, out=o)
-        o32 = o.astype(np.float32)
-        return {self.possible_agents[i]: o32[i] for i in idx}
+        return self._keyed(idx, o.astype(np.float32))
+
+    def _keyed(self, idx: Any, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """rows[i] of the robots `idx`, keyed by agent."""
+        if idx is self._stepping:
+            if idx is self._all_idx:
+                return dict(zip(self._names, rows))
+            return dict(zip(self._names, rows[self._stepping_arr]))
+        agents = self.possible_agents
+        return {agents[i]: rows[i] for i in idx}
 
     def _infos(self, names: list[str], steps: list[int], terms: dict[str, np.ndarray],
                contacts: _Contacts) -> dict[str, dict[str, Any]]:

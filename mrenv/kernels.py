@@ -1,5 +1,6 @@
 """Compiled (numba, `cache=True`) pieces of one env step: observation rows (with the ideal
-link's peer rows), reward terms, holonomic accelerations, waypoint distances.
+link's peer rows), reward terms, holonomic accelerations, waypoint distances, the actions'
+check and clip.
 
 Each kernel repeats the arithmetic of the numpy code it replaces operation for operation (IEEE
 operations and libm's `hypot` round the same in both), so observations stay bit-identical
@@ -185,13 +186,30 @@ def holonomic_accel(actions, vel, max_accel, max_speed, dt, out):  # pragma: no 
 
 
 @numba.njit(**_JIT)
-def waypoint_distance(pos, target, max_tol, dist):  # pragma: no cover - compiled
+def clip_actions(actions, rows, out):  # pragma: no cover - compiled
+    """out[rows[j]] = actions[j] clipped to [-1, 1] (as np.maximum, then np.minimum); returns
+    False at the first value that is not finite (out is then partly written)."""
+    for j in range(actions.shape[0]):
+        for c in range(actions.shape[1]):
+            v = actions[j, c]
+            if not math.isfinite(v):
+                return False
+            if v < -1.0:
+                v = -1.0
+            if v > 1.0:
+                v = 1.0
+            out[rows[j], c] = v
+    return True
+
+
+@numba.njit(**_JIT)
+def waypoint_distance(pos, target, running, max_tol, dist):  # pragma: no cover - compiled
     """dist[i] = |pos[i] - target[i, :2]| (as `TaskTracker.distance`: hypot of the per-axis
-    differences); returns whether any robot is within `max_tol` of its waypoint."""
+    differences); returns whether any `running` robot is within `max_tol` of its waypoint."""
     near = False
     for i in range(pos.shape[0]):
         d = math.hypot(pos[i, 0] - target[i, 0], pos[i, 1] - target[i, 1])
         dist[i] = d
-        if d <= max_tol:
+        if d <= max_tol and running[i]:
             near = True
     return near

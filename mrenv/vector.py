@@ -546,10 +546,10 @@ class MultiRobotVectorEnv(VectorEnv):
         kern = self._kernels
         if kern is not None:
             dist_old = np.empty(k * n)
-            near = kern.waypoint_distance(pos, tgt, self._max_tol, dist_old)
+            near = kern.waypoint_distance(pos, tgt, act, self._max_tol, dist_old)
         else:
             dist_old = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
-            near = bool((dist_old <= self._max_tol).any())
+            near = bool(((dist_old <= self._max_tol) & act).any())
         moved_on = False
         if near:  # else no waypoint can be reached: nothing to update
             reached = tk.update(pos, time_r, act, dist_old)

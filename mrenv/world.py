@@ -2,7 +2,10 @@
 
 Robots are dynamic bodies (a circle, or a box for specs with length and width); walls are static
 segments; obstacles are static circles and polygons. Robot state moves between numpy and pymunk
-through `pymunk.batch`, one call per substep, so a step costs the same few calls for any team.
+through `pymunk.batch`, one call per substep, so a step costs the same few calls for any team;
+those calls and Chipmunk's step are made straight through pymunk's cffi module with their
+structs made once (`_BatchCalls`), where pymunk's Python wrappers would cost more than the
+physics of a small team.
 
 Robots are never removed from the space while an episode runs: removing a body reorders
 Chipmunk's body array (swap-remove), which would break the batched layout. A robot that leaves the
@@ -26,6 +29,12 @@ from dataclasses import dataclass
 import numpy as np
 import pymunk
 import pymunk.batch as pb
+
+try:  # the cffi module pymunk.batch calls; missing in another pymunk: `pymunk.batch` only
+    from pymunk._chipmunk_cffi import ffi as _ffi
+    from pymunk._chipmunk_cffi import lib as _lib
+except ImportError:  # pragma: no cover - guards a pymunk change
+    _ffi = _lib = None
 
 from mrenv.config import RobotSpec
 
@@ -53,6 +62,74 @@ class Contact:
     @property
     def is_static(self) -> bool:
         return self.b < 0
+
+
+_SPACE_QUEUES = ("_bodies_to_check", "_removed_shapes", "_add_later", "_remove_later",
+                 "_post_step_callbacks")
+"""What pymunk's `Space.step` attends to around Chipmunk's step; while all are empty (no body or
+shape added or removed since the last step, no post-step callback), the step is `cpSpaceStep`
+alone, which `World.step` then calls directly."""
+
+
+class _BatchCalls:
+    """`pymunk.batch`'s two calls of every step, `set_space_bodies` (forces) and
+    `get_space_bodies` (the state), and `Space.step`, with their cffi structs made once:
+    pymunk makes them in Python at every call, which costs more than the calls themselves."""
+
+    def __init__(self, space: pymunk.Space, force_buf: pb.Buffer, state_buf: pb.Buffer,
+                 n: int) -> None:
+        self.space = space
+        self.ptr = space._space
+        self.set_fn = _ffi.addressof(_lib, "pmSpaceBodySetIteratorFuncBatched")
+        self.get_fn = _ffi.addressof(_lib, "pmSpaceBodyGetIteratorFuncBatched")
+        self.set_data = self._data(pb.BodyFields.FORCE, force_buf)
+        self.get_data = self._data(_STATE_FIELDS, state_buf)
+        self.force_arr = force_buf._float_arr
+        self.state_arr = state_buf._float_arr
+        self.size = 6 * n
+        self._view: tuple[object, np.ndarray] | None = None  # (pointer, array over it)
+
+    @staticmethod
+    def _data(fields: pb.BodyFields, buf: pb.Buffer) -> object:
+        data = _ffi.new("pmBatchedData *")
+        data.fields = fields.value
+        data.floatArray = buf._float_arr
+        data.intArray = buf._int_arr
+        return data
+
+    def pending(self) -> bool:
+        """Whether `Space.step` has more to do than Chipmunk's step."""
+        s = self.space  # the names of _SPACE_QUEUES, spelled out: this runs every step
+        return bool(s._bodies_to_check or s._removed_shapes or s._add_later or s._remove_later
+                    or s._post_step_callbacks)
+
+    def set_forces(self) -> None:
+        arr = self.force_arr
+        num = arr.num
+        arr.num = 0  # the setter walks the buffer from its start (as pymunk.batch does)
+        _lib.cpSpaceEachBody(self.ptr, self.set_fn, self.set_data)
+        arr.num = num
+
+    def step(self, dt: float) -> None:
+        """`cpSpaceStep` under pymunk's lock (a callback's add or remove is deferred)."""
+        space = self.space
+        space._locked = True
+        try:
+            _lib.cpSpaceStep(self.ptr, dt)
+        finally:
+            space._locked = False
+
+    def read(self) -> np.ndarray:
+        """A copy of the (N, 6) state, from a view of pymunk's buffer kept while the buffer
+        stays where it is."""
+        arr = self.state_arr
+        arr.num = 0
+        _lib.cpSpaceEachBody(self.ptr, self.get_fn, self.get_data)
+        view = self._view
+        if view is None or view[0] != arr.arr or arr.num < self.size:
+            flat = np.frombuffer(_ffi.buffer(arr.arr, 8 * arr.num), dtype=np.float64)
+            view = self._view = (arr.arr, flat[: self.size].reshape(self.size // 6, 6))
+        return view[1].copy()
 
 
 _PYMUNK_SELF_HANDLES = ("_data_handle", "_h")
@@ -94,6 +171,7 @@ class World:
         self.robot_shapes: list[pymunk.Shape] = []
         self.static_shapes: list[pymunk.Shape] = []
         self._removed = np.zeros(len(self.specs), dtype=bool)
+        self._any_removed = False
         self._recorder = _ContactRecorder()
         self._shape_owner = self._recorder.shape_owner
         self.space.on_collision(ROBOT, ROBOT, begin=self._recorder.robot_robot)
@@ -147,9 +225,11 @@ class World:
         self._n = len(self.bodies)
         self._buf = pb.Buffer()
         self._mass = np.array([s.mass for s in self.specs])
+        self._mass_col = self._mass[:, None]
         self._force_arr = np.zeros((self._n, 2))
         self._force_buf = pb.Buffer()
         self._force_buf.set_float_buf(self._force_arr.reshape(-1))
+        self._bind_calls()
         self._dd_bodies = [(i, b) for i, (b, s) in enumerate(zip(self.bodies, self.specs))
                            if s.model == "diff_drive"]
         # the most a diff-drive body's velocity may change in one substep: speeding up plus
@@ -209,10 +289,19 @@ class World:
     # --- state --------------------------------------------------------------------------------
     def read_state(self) -> np.ndarray:
         """(N, 6) array: angle, x, y, vx, vy, omega of every robot."""
+        if self._calls is not None:
+            return self._calls.read()
         self._buf.clear()
         pb.get_space_bodies(self.space, _STATE_FIELDS, self._buf)
         flat = np.frombuffer(self._buf.float_buf(), dtype=np.float64)
         return flat[: self._n * 6].reshape(self._n, 6).copy()
+
+    def _bind_calls(self) -> None:
+        """The direct calls of `_BatchCalls` where this pymunk has what they use."""
+        self._calls: _BatchCalls | None = None
+        if _lib is not None and all(hasattr(self.space, q) for q in _SPACE_QUEUES) \
+                and hasattr(self.space, "_locked"):
+            self._calls = _BatchCalls(self.space, self._force_buf, self._buf, self._n)
 
     def step(self, accel: np.ndarray, dd_vel: np.ndarray, dd_omega: np.ndarray) -> None:
         """Advance one control step of `len(dd_vel)` substeps.
@@ -222,11 +311,17 @@ class World:
         and yaw rate dd_omega[k] at the start of substep k.
         """
         forces = self._force_arr
-        forces[:] = accel * self._mass[:, None]
-        forces[self._removed] = 0.0
+        np.multiply(accel, self._mass_col, out=forces)
+        if self._any_removed:
+            forces[self._removed] = 0.0
         dd = self._dd_bodies
+        calls = self._calls
+        if calls is not None and not calls.pending():
+            set_forces, space_step = calls.set_forces, calls.step
+        else:
+            set_forces, space_step = self._set_forces, self.space.step
         for k in range(len(dd_vel)):
-            pb.set_space_bodies(self.space, pb.BodyFields.FORCE, self._force_buf)
+            set_forces()  # every substep: Chipmunk resets the forces after each
             for j, (i, body) in enumerate(dd):
                 if self._removed[i]:
                     continue
@@ -240,13 +335,17 @@ class World:
                     vx, vy = cx + f * (vx - cx), cy + f * (vy - cy)
                 body.velocity = (vx, vy)
                 body.angular_velocity = float(dd_omega[k, j])
-            self.space.step(self.substep)
+            space_step(self.substep)
+
+    def _set_forces(self) -> None:
+        pb.set_space_bodies(self.space, pb.BodyFields.FORCE, self._force_buf)
 
     def remove_robot(self, i: int) -> None:
         """Take robot i out of the episode: its shape leaves the space, its body stays parked."""
         if self._removed[i]:
             return
         self._removed[i] = True
+        self._any_removed = True
         self.space.remove(self.robot_shapes[i])
         self.bodies[i].velocity = (0.0, 0.0)
         self.bodies[i].angular_velocity = 0.0
@@ -254,7 +353,7 @@ class World:
     # --- pickling: pymunk buffers and cffi handles are rebuilt ---------------------------------
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for key in ("_buf", "_force_buf"):
+        for key in ("_buf", "_force_buf", "_calls"):
             state.pop(key, None)
         return state
 
@@ -265,6 +364,9 @@ class World:
             self._buf = pb.Buffer()
             self._force_buf = pb.Buffer()
             self._force_buf.set_float_buf(self._force_arr.reshape(-1))
+            self._mass_col = self._mass[:, None]
+            self._any_removed = bool(self._removed.any())
+            self._bind_calls()
 
     # --- reference queries (tests compare the numpy lidar against these) ----------------------
     def segment_query_first(self, robot: int, start: Sequence[float], end: Sequence[float]):
