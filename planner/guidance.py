@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from planner.config import GuidanceConfig
+from planner.kernels import grid_discs
 from planner.observation import EgoObservation
 from planner.obstacles import scan_pose
 from planner.targets import Target
@@ -39,17 +40,25 @@ _STEPS = np.array([(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (
 def _stamp(cost: np.ndarray, origin: np.ndarray, cell: float, discs: np.ndarray,
            r_block: float, r_soft: float, soft_cost: float) -> None:
     """Raise the cost of cells near each disc (x, y, r; a lidar return has r = 0): BLOCKED
-    within r_block of its edge, up to 1 + soft_cost falling linearly to 1 at r_soft."""
+    within r_block of its edge, up to 1 + soft_cost falling linearly to 1 at r_soft (r_soft =
+    r_block: the blocked cells alone)."""
     n = cost.shape[0]
     for k in range(discs.shape[0]):
         reach = int(math.ceil((r_soft + discs[k, 2]) / cell))
         ci = int(math.floor((discs[k, 0] - origin[0]) / cell))
         cj = int(math.floor((discs[k, 1] - origin[1]) / cell))
+        # cells surely beyond r_soft, or already blocked, cannot change: skip their sqrt
+        far = (r_soft + discs[k, 2]) ** 2 * (1.0 + 1e-9)
         for i in range(max(ci - reach, 0), min(ci + reach + 1, n)):
             x = origin[0] + (i + 0.5) * cell - discs[k, 0]
             for j in range(max(cj - reach, 0), min(cj + reach + 1, n)):
+                if cost[i, j] >= BLOCKED:
+                    continue
                 y = origin[1] + (j + 0.5) * cell - discs[k, 1]
-                d = math.sqrt(x * x + y * y) - discs[k, 2]
+                q = x * x + y * y
+                if q > far:
+                    continue
+                d = math.sqrt(q) - discs[k, 2]
                 if d <= r_block:
                     c = BLOCKED
                 elif d < r_soft:
@@ -225,18 +234,12 @@ class GridGuidance:
         r = ego.lidar[hit].astype(np.float64)
         pts = scan_p + r[:, None] * np.column_stack((np.cos(theta), np.sin(theta)))
         peers = ego.peers
-        if peers.count and len(pts):
-            pp, pr = peers.positions[peers.present], peers.radii[peers.present]
-            d = np.linalg.norm(pts[:, None, :] - pp[None, :, :], axis=2)
-            pts = pts[~(d < pr[None, :] + 0.15).any(axis=1)]
-        new = np.concatenate((circles[:, :3], np.column_stack((pts, np.zeros(len(pts))))))
-        keep = self.stamps > ego.time - self.cfg.memory
-        discs = np.concatenate((new, self.discs[keep]))
-        stamps = np.concatenate((np.full(len(new), ego.time), self.stamps[keep]))
-        ij = np.floor(discs[:, :2] / self.cfg.cell).astype(np.int64)
-        # one int64 key per cell, ordered as the (i, j) rows (np.unique on rows is 10x slower)
-        _, first = np.unique(ij[:, 0] * (1 << 32) + (ij[:, 1] + (1 << 31)), return_index=True)
-        self.discs, self.stamps = discs[first], stamps[first]
+        size = len(circles) + len(pts) + len(self.discs)
+        discs, stamps = np.empty((size, 3)), np.empty(size)
+        m = grid_discs(circles[:, :3], pts, peers.positions[peers.present],
+                       peers.radii[peers.present], self.discs, self.stamps, float(ego.time),
+                       float(self.cfg.memory), float(self.cfg.cell), discs, stamps)
+        self.discs, self.stamps = discs[:m], stamps[:m]
         return self.discs
 
     def search(self, ego: EgoObservation, target: Target, cost: np.ndarray,
@@ -277,8 +280,12 @@ class GridGuidance:
         if _segment_free_of_discs(n, origin, cell, discs, r_block, p, target.point, skip):
             return target
         cost = np.ones((n, n))
-        _stamp(cost, origin, cell, discs, r_block, r_block + cfg.margin, cfg.margin_cost)
-        if ego.time - self.path_time >= cfg.period - 1e-6 or len(self.path) < 2:
+        searching = ego.time - self.path_time >= cfg.period - 1e-6 or len(self.path) < 2
+        # between searches only the blocked cells are read: stamp those alone (a third of the
+        # cells of the soft margin's reach)
+        r_soft = r_block + cfg.margin if searching else r_block
+        _stamp(cost, origin, cell, discs, r_block, r_soft, cfg.margin_cost)
+        if searching:
             self.path = self.search(ego, target, cost, origin)
             self.path_time = ego.time
         # from the path's point nearest the robot on

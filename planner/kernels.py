@@ -361,3 +361,50 @@ def cluster_runs(hit, points, full_circle, split_jump, bridge, idx, cont, starts
     stop[K - 1] = n
     return n, K
 
+
+
+@numba.njit(i8(R2, R2, R2, R1, R2, R1, f8, f8, f8, W2, W1), **_JIT)
+def grid_discs(circles, points, pc, pr, old, old_stamps, now, memory, cell, discs, stamps
+               ):  # pragma: no cover - compiled
+    """The guidance's obstacles (`guidance.GridGuidance.obstacles`) into `discs` (x, y, r) and
+    `stamps`; returns how many: this cycle's circles, its lidar `points` off every peer disc
+    (`pc`, `pr`, with 0.15 m to spare) as discs of radius 0, and the `old` discs stamped after
+    `now - memory`; the first of each grid cell of side `cell`, in the cells' key order."""
+    m = 0
+    for c in range(circles.shape[0]):
+        discs[m, 0], discs[m, 1], discs[m, 2] = circles[c, 0], circles[c, 1], circles[c, 2]
+        stamps[m] = now
+        m += 1
+    for q in range(points.shape[0]):
+        near = False
+        for j in range(pc.shape[0]):
+            dx, dy = points[q, 0] - pc[j, 0], points[q, 1] - pc[j, 1]
+            if math.sqrt(dx * dx + dy * dy) < pr[j] + 0.15:  # as np.linalg.norm rounds
+                near = True
+                break
+        if not near:
+            discs[m, 0], discs[m, 1], discs[m, 2] = points[q, 0], points[q, 1], 0.0
+            stamps[m] = now
+            m += 1
+    for d in range(old.shape[0]):
+        if old_stamps[d] > now - memory:
+            discs[m, 0], discs[m, 1], discs[m, 2] = old[d, 0], old[d, 1], old[d, 2]
+            stamps[m] = old_stamps[d]
+            m += 1
+    # one int64 key per cell, ordered as the (i, j) rows; a stable sort keeps each cell's first
+    key = np.empty(m, dtype=np.int64)
+    for d in range(m):
+        key[d] = (np.int64(math.floor(discs[d, 0] / cell)) * (1 << 32)
+                  + (np.int64(math.floor(discs[d, 1] / cell)) + (1 << 31)))
+    order = np.argsort(key, kind="mergesort")
+    kept = discs[:m].copy()
+    kept_stamps = stamps[:m].copy()
+    u = 0
+    for r in range(m):
+        d = order[r]
+        if r and key[d] == key[order[r - 1]]:
+            continue
+        discs[u, 0], discs[u, 1], discs[u, 2] = kept[d, 0], kept[d, 1], kept[d, 2]
+        stamps[u] = kept_stamps[d]
+        u += 1
+    return u
