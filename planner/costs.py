@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from . import kernels
 from .polynomial import FloatArray, TrajectoryBasis, as_times, block2
 
 CostTerm = tuple[FloatArray, FloatArray]
@@ -134,37 +135,10 @@ def obstacle_cost(
         return np.zeros((n_vars, n_vars)), np.zeros(n_vars)
 
     prev = np.asarray(prev_coeffs, dtype=float).reshape(2, basis.m)
-    R0 = basis.rows(ts, 0)  # (S, m)
-    p0 = R0 @ prev.T  # (S, 2)
-    diff = p0[:, None, :] - centers[None, :, :]  # (S, K, 2)
-    d = np.sqrt(np.einsum("ska,ska->sk", diff, diff))
-    gap = d - radii[None, :]
-    active = gap < threshold
-    if not active.any():
-        return np.zeros((n_vars, n_vars)), np.zeros(n_vars)
-
-    v0 = basis.rows(ts, 1) @ prev.T
-    speed = np.maximum(np.sqrt(np.einsum("sa,sa->s", v0, v0)), speed_floor)
     w = quadrature_weights(ts, basis.horizon) if weights is None else np.asarray(weights, float)
-    scale = q_obs * w * speed  # (S,)
-
-    # phi, unit normal (zero at the centre itself, where the direction is undefined)
-    phi = np.where(active, np.exp(-k_p * gap), 0.0) * scale[:, None]
-    nrm = diff / np.where(d > 1e-12, d, np.inf)[..., None]
-    grad_p = np.einsum("sk,ska->sa", -k_p * phi, nrm)  # (S, 2), scaled gradient per sample
-    Hp = np.einsum("sk,ska,skb->sab", k_p**2 * phi, nrm, nrm)  # (S, 2, 2) Gauss-Newton
-    gp = grad_p - np.einsum("sab,sb->sa", Hp, p0)  # linear term in p
-
-    # chain rule through p_j = [r_j c_x, r_j c_y]
-    m = basis.m
-    H = np.empty((n_vars, n_vars))
-    for a in range(2):
-        for b in range(a, 2):
-            blk = R0.T @ (Hp[:, a, b, None] * R0)
-            H[a * m : (a + 1) * m, b * m : (b + 1) * m] = blk
-            if b != a:
-                H[b * m : (b + 1) * m, a * m : (a + 1) * m] = blk.T
-    g = (R0.T @ gp).T.reshape(-1)
+    H, g = np.empty((n_vars, n_vars)), np.empty(n_vars)
+    kernels.obstacle_terms(basis.rows(ts, 0), basis.rows(ts, 1), prev, centers, radii,
+                           q_obs * w, float(k_p), float(threshold), float(speed_floor), H, g)
     return H, g
 
 

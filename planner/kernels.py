@@ -408,3 +408,54 @@ def grid_discs(circles, points, pc, pr, old, old_stamps, now, memory, cell, disc
         stamps[u] = kept_stamps[d]
         u += 1
     return u
+
+
+@numba.njit(nt.void(R2, R2, R2, R2, R1, R1, f8, f8, f8, W2, W1), **_JIT)
+def obstacle_terms(R0, R1, prev, centers, radii, scale, k_p, threshold, speed_floor, H, g
+                   ):  # pragma: no cover - compiled
+    """The Gauss-Newton model of eq. 16-18 (`costs.obstacle_cost`) into `H` (2m, 2m) and `g`
+    (2m,): at each sample s (`R0`, `R1` (S, m): position and velocity rows; `prev` (2, m)),
+    phi = exp(-k_p gap) of every circle within `threshold`, weighted by `scale[s]` times the
+    speed (floored at `speed_floor`); zero where no circle is near."""
+    S, m = R0.shape
+    H[:, :] = 0.0
+    g[:] = 0.0
+    for s in range(S):
+        px, py, vx, vy = 0.0, 0.0, 0.0, 0.0
+        for c in range(m):
+            px += R0[s, c] * prev[0, c]
+            py += R0[s, c] * prev[1, c]
+            vx += R1[s, c] * prev[0, c]
+            vy += R1[s, c] * prev[1, c]
+        w = scale[s] * max(math.sqrt(vx * vx + vy * vy), speed_floor)
+        gx, gy, hxx, hxy, hyy = 0.0, 0.0, 0.0, 0.0, 0.0
+        for k in range(centers.shape[0]):
+            dx, dy = px - centers[k, 0], py - centers[k, 1]
+            d = math.sqrt(dx * dx + dy * dy)
+            gap = d - radii[k]
+            if not gap < threshold:
+                continue
+            phi = math.exp(-k_p * gap) * w
+            if d > 1e-12:  # the normal is undefined at the centre itself
+                nx, ny = dx / d, dy / d
+            else:
+                nx, ny = 0.0, 0.0
+            gx += -k_p * phi * nx
+            gy += -k_p * phi * ny
+            c2 = k_p * k_p * phi
+            hxx += c2 * nx * nx
+            hxy += c2 * nx * ny
+            hyy += c2 * ny * ny
+        # linear term in p: gradient minus Hp p0; chain rule through p = [r c_x, r c_y]
+        lx = gx - (hxx * px + hxy * py)
+        ly = gy - (hxy * px + hyy * py)
+        for i in range(m):
+            ri = R0[s, i]
+            g[i] += ri * lx
+            g[m + i] += ri * ly
+            for j in range(m):
+                rr = ri * R0[s, j]
+                H[i, j] += hxx * rr
+                H[i, m + j] += hxy * rr
+                H[m + i, j] += hxy * rr
+                H[m + i, m + j] += hyy * rr

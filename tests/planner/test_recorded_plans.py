@@ -8,10 +8,11 @@ its cases must match to 1e-5 in plans and actions and exactly in fallbacks and t
 QP may be reported as infeasible in one run and as hitting the iteration limit in the other.
 `paper_holonomic_daqp` walks the whole fallback ladder bit for bit.
 
-`best_deadlock_swap`'s coefficients were replayed again on its recorded observations when the
-safe regions became compiled loops (`planner.kernels`): one plane offset moved by 1 ulp (the
-numpy code's 2-vector matmul went through OpenBLAS's fused multiply-add), the plans by up to
-4e-12; its actions and stats stayed bit for bit.
+The daqp cases' coefficients were replayed again on their recorded observations when parts of
+the cycle became compiled loops (`planner.kernels`), each time with their actions and stats
+bit for bit as recorded: the safe regions (one plane offset moved by 1 ulp, as the numpy code's
+2-vector matmul went through OpenBLAS's fused multiply-add; plans by up to 4e-12) and the
+obstacle cost (sums in another order; plans by up to 3e-7).
 """
 
 from __future__ import annotations
