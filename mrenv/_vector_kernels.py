@@ -1,11 +1,15 @@
-"""Compiled (numba, `cache=True`) observation assembly of `mrenv.vector` over K worlds at once.
+"""Compiled (numba, `cache=True`) stages of `mrenv.vector` over K worlds at once.
 
 `observe` writes what `MultiRobotEnv._observe` writes for every robot of every world, field by
 field, with the same float64 arithmetic (the waypoint rows of `TaskTracker.upcoming`, the peer
 rows of an ideal `PeerLink.rows`: heard peers sorted by `hypot` distance, ties by index, as a
 stable argsort orders them), then clips to the observation bounds and rounds to float32 as numpy
-does. Cosine and sine of the headings come in from numpy. Imported lazily by `mrenv.vector`
-(`import numba` costs a few tenths of a second).
+does. Cosine and sine of the headings come in from numpy. `unpack_state` spreads the bodies'
+state read into the kinematic arrays; `step_outcomes` computes the rewards and the ends of a step
+(with `mrenv.kernels.reward_table`). Each stands for a run of small numpy calls whose cost, per
+call, exceeded their arithmetic, with the same operations in the same order (bit-identical).
+Kernels write into `out` arguments and return nothing. Imported when a `MultiRobotVectorEnv` is
+built, not with `mrenv` (`import numba` costs a few tenths of a second).
 """
 
 from __future__ import annotations
@@ -15,17 +19,19 @@ import math
 import numba
 import numpy as np
 
+from mrenv.kernels import reward_table
+
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def observe(template, low, high, offs, time, pos, vel, acc, cos_h, sin_h, omega,
-            points, count, index, num_wp, scan, scan_age, active, sending, feats, max_peers, emit,
-            peers_in, out):  # pragma: no cover - compiled
+            points, count, index, num_wp, scan, scan_age, active, sending, footprint,
+            max_peers, emit, peers_in, out):  # pragma: no cover - compiled
     """out (K, N, D) float32. offs: start columns of time, position, velocity, acceleration,
     heading, omega, waypoints, lidar, lidar_age, peers. points (K*N, W, 3), count and index
     (K*N,) are the stacked `TaskTracker` arrays. An ideal link: active robot i hears every
-    other `sending` robot (both (K, N) bool); feats (K, N, 9) are the senders' p, v, a,
-    length, width, is_box; a non-empty `peers_in` (K, N, max_peers * 11) gives the peer
-    rows instead. emit (K, N): rows to write (others are zeros)."""
+    other `sending` robot (both (K, N) bool), a peer row holding the sender's p, v, a and
+    footprint (K, N, 3: length, width, is_box); a non-empty `peers_in` (K, N, max_peers * 11)
+    gives the peer rows instead. emit (K, N): rows to write (others are zeros)."""
     k_total, n = pos.shape[0], pos.shape[1]
     d = template.shape[1]
     r = scan.shape[2]
@@ -95,8 +101,14 @@ def observe(template, low, high, offs, time, pos, vel, acc, cos_h, sin_h, omega,
                     s = idx[q]
                     c = p0 + 11 * q
                     row[c] = 1.0
-                    for f in range(9):
-                        row[c + 1 + f] = feats[k, s, f]
+                    row[c + 1] = pos[k, s, 0]
+                    row[c + 2] = pos[k, s, 1]
+                    row[c + 3] = vel[k, s, 0]
+                    row[c + 4] = vel[k, s, 1]
+                    row[c + 5] = acc[k, s, 0]
+                    row[c + 6] = acc[k, s, 1]
+                    for f in range(3):
+                        row[c + 7 + f] = footprint[k, s, f]
                     row[c + 10] = 0.0  # an ideal link's message is sent at the time it is read
             for j in range(d):
                 v = row[j]
@@ -105,4 +117,58 @@ def observe(template, low, high, offs, time, pos, vel, acc, cos_h, sin_h, omega,
                 if v > high[j]:
                     v = high[j]
                 out[k, i, j] = v
-    return out
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def unpack_state(state, acts, dt, heading, pos, vel, omega, acc,
+                 last_actions):  # pragma: no cover - compiled
+    """The (K, N, 6) bodies' state read (angle, x, y, vx, vy, omega) into heading, pos, vel
+    and omega; acc = (new vel - old vel) / dt (as numpy subtracts, then divides);
+    last_actions = acts. Replaces seven numpy calls of every vector step."""
+    for k in range(state.shape[0]):
+        for i in range(state.shape[1]):
+            vx = state[k, i, 3]
+            vy = state[k, i, 4]
+            acc[k, i, 0] = (vx - vel[k, i, 0]) / dt
+            acc[k, i, 1] = (vy - vel[k, i, 1]) / dt
+            heading[k, i] = state[k, i, 0]
+            pos[k, i, 0] = state[k, i, 1]
+            pos[k, i, 1] = state[k, i, 2]
+            vel[k, i, 0] = vx
+            vel[k, i, 1] = vy
+            omega[k, i] = state[k, i, 5]
+            last_actions[k, i, 0] = acts[k, i, 0]
+            last_actions[k, i, 1] = acts[k, i, 1]
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+def step_outcomes(act, index, count, time, target, dist_old, reached, new_robot, new_static,
+                  actions, dt, weights, moved_on, pos, collision_terminates, cycle, max_cycles,
+                  prev_dist, table, reached_goal, terminated,
+                  truncated):  # pragma: no cover - compiled
+    """`MultiRobotVectorEnv.step` after the task update, for the K*N robots (world m // N):
+    reached_goal (done and stepping), the reward `table` of `mrenv.kernels.reward_table`
+    (its terms then their sum), `prev_dist` for the next step (the distance to the new target
+    when some robot `moved_on`, else `dist_old`), terminated and truncated (K*N bool), with the
+    numpy code's operations."""
+    n = new_robot.shape[1]
+    total = act.shape[0]
+    late = np.empty(total, dtype=np.bool_)
+    contacts = np.empty(total, dtype=np.int64)
+    for m in range(total):
+        w = m // n
+        done = index[m] >= count[m]
+        reached_goal[m] = done and act[m]
+        late[m] = act[m] and not done and time[w] > target[m, 2]
+        contacts[m] = new_robot[w, m - w * n] + new_static[w, m - w * n]
+    reward_table(prev_dist, dist_old, reached, reached_goal, contacts, late, actions, dt,
+                 weights, table)
+    for m in range(total):
+        w = m // n
+        if moved_on:
+            prev_dist[m] = math.hypot(pos[m, 0] - target[m, 0], pos[m, 1] - target[m, 1])
+        else:
+            prev_dist[m] = dist_old[m]
+        end = reached_goal[m] or (collision_terminates and act[m] and contacts[m] > 0)
+        terminated[m] = end
+        truncated[m] = act[m] and not end and cycle[w] >= max_cycles

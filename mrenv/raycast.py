@@ -173,6 +173,14 @@ def cast_rays_batch(
     return out
 
 
+cast_rays_into = _kernel
+"""`cast_rays_batch`'s kernel, called as `cast_rays_into(origins, dirs, world, self_id,
+max_range, segments, segment_offsets, segment_owner, circles, circle_offsets, circle_owner,
+out)`: no conversion and no check, for a caller whose arrays already are what `cast_rays_batch`
+converts them to (float64 / int64, `out` C-contiguous); returns nothing. The vector env casts
+so every step: the conversions cost more than a tenth of the cast."""
+
+
 def cast_rays_world(
     origins: np.ndarray,
     dirs: np.ndarray,

@@ -82,9 +82,11 @@ from mrenv.tasks import TaskTracker
 START_METHODS: tuple[str, ...] = tuple(multiprocessing.get_all_start_methods())
 """Process start methods `VectorConfig.start_method` accepts on this platform."""
 
+_TERM_KEYS = tuple(f"reward_{term}" for term in TERMS)  # the infos key of each reward term
+
 STEP_INFO_KEYS: tuple[str, ...] = (
     "time", "cycle", "outcome", "waypoint_index", "contacts_robot", "contacts_static",
-    *(f"reward_{term}" for term in TERMS),
+    *_TERM_KEYS,
 )
 """Keys of the infos dict of `reset` and of every `step` (plus `final_obs` / `_final_obs` on
 steps that reset a world)."""
@@ -272,6 +274,12 @@ class MultiRobotVectorEnv(VectorEnv):
                                   "options and config")
         self.envs = envs
         self.autoreset = autoreset
+        # the compiled kernels, bound once: an import statement in the step costs a microsecond
+        from mrenv import _vector_kernels
+        from mrenv.raycast import cast_rays_into
+
+        self._vk = _vector_kernels
+        self._cast_rays_into = cast_rays_into
         k, n = len(envs), e0.n
         self._init_spaces(e0, k)
         cfg = e0.config
@@ -309,6 +317,14 @@ class MultiRobotVectorEnv(VectorEnv):
         self._holonomic_kernel = self._kernels is not None and bool(e0.dynamics.holonomic.all())
         self._reward_weights = np.array([getattr(cfg.reward, t) for t in TERMS])
         self._no_dd = (np.zeros((self._substeps, 0, 2)), np.zeros((self._substeps, 0)))
+        self._accel = np.zeros((k * n, 2))  # holonomic_accel's output, world w's rows below
+        self._accel_of = list(self._accel.reshape(k, n, 2))
+        self._state_of = list(self._state)  # world w's (N, 6) rows, read into in place
+        self._all_worlds = np.ones(k, dtype=bool)
+        self._trig_fresh = False  # whether _dirs, _cos_h, _sin_h follow the current headings
+        # time -> the time a step later, round(time + dt, 12) as MultiRobotEnv rounds it: the
+        # worlds go through the same few times, and round(x, 12) costs half a microsecond
+        self._next_time: dict[float, float] = {}
         self._ready = False
         # lidar scene: static primitives padded with NaN rows (never hit), then the robots'
         self._lidar_range = float(cfg.lidar.range)
@@ -327,9 +343,9 @@ class MultiRobotVectorEnv(VectorEnv):
         self._ideal_link = probe_link.ideal
         self._silent = probe_link.silent
         self._link_cfg = cfg.link
-        self._peer_feats = np.zeros((k, n, 9))  # p, v, a, length, width, is_box per robot
-        self._peer_feats[..., 6:8] = e0._extent
-        self._peer_feats[..., 8] = e0._is_box
+        self._footprint = np.zeros((k, n, 3))  # length, width, is_box of every robot
+        self._footprint[..., 0:2] = e0._extent
+        self._footprint[..., 2] = e0._is_box
         self._noise = float(cfg.lidar.noise_std)
         self._dropout = float(cfg.lidar.dropout)
         self._obs_template = e0._obs_template
@@ -341,8 +357,8 @@ class MultiRobotVectorEnv(VectorEnv):
             "lidar", "lidar_age", "peers")], dtype=np.int64)
         self._no_peers = np.zeros((0, n, cfg.link.max_peers * len(PEER_FIELDS)))
         self._num_wp = e0.layout.num_waypoints
-        self._world_of = np.repeat(np.arange(k), n)
-        self._robot_of = np.tile(np.arange(n), k)
+        self._world_of = np.repeat(np.arange(k, dtype=np.int64), n)
+        self._robot_of = np.tile(np.arange(n, dtype=np.int64), k)
         self._all_robots = np.arange(k * n)
         self._dirs = np.zeros((k * n, 2, r))  # ray directions of every robot, by heading
         self._dirs_heading = np.full(k * n, np.nan)
@@ -426,6 +442,7 @@ class MultiRobotVectorEnv(VectorEnv):
         self._cycle[k] = env.cycle
         self._scan_time[k] = env.scan_time
         self._state[k] = env.world.read_state()
+        self._trig_fresh = False  # world k's headings are new
         t = env.tasks
         w = t.points.shape[1]
         self._grow_tasks(w)
@@ -513,8 +530,15 @@ class MultiRobotVectorEnv(VectorEnv):
     def _check_actions(self, actions: Any) -> np.ndarray:
         a = _action_array(actions, (self.num_envs, self.num_robots, 2))
         act = self._active
-        if act.all() and np.isfinite(a).all():  # the common case: four numpy calls
-            return np.clip(a, -1.0, 1.0)
+        if act.all():  # the common case: the check and the clip in one pass
+            kern = self._kernels
+            if kern is None:
+                if np.isfinite(a).all():
+                    return np.clip(a, -1.0, 1.0)
+            else:
+                out = np.empty(a.shape)  # C order: its reshape is a view
+                if kern.clip_actions(a.reshape(-1, 2), self._all_robots, out.reshape(-1, 2)):
+                    return out
         ok = np.isfinite(a).all(axis=2)
         if not ok[act].all():
             k, i = (int(x[0]) for x in np.nonzero(act & ~ok))
@@ -539,51 +563,40 @@ class MultiRobotVectorEnv(VectorEnv):
         pos = self._pos.reshape(k * n, 2)
         act = stepping.reshape(-1)
         everyone = act.all()
-        time_r = np.repeat(self._time, n)
         # tasks: MultiRobotEnv._tasks over all worlds (TaskTracker.distance, with the target
         # kept: unless a waypoint is reached it is also the target after the update)
         tgt = self._target  # every robot's current waypoint, kept until it moves on
         kern = self._kernels
+        dist_old = np.empty(k * n)
         if kern is not None:
-            dist_old = np.empty(k * n)
             near = kern.waypoint_distance(pos, tgt, act, self._max_tol, dist_old)
         else:
-            dist_old = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1])
+            np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1], out=dist_old)
             near = bool(((dist_old <= self._max_tol) & act).any())
         moved_on = False
         if near:  # else no waypoint can be reached: nothing to update
-            reached = tk.update(pos, time_r, act, dist_old)
+            reached = tk.update(pos, np.repeat(self._time, n), act, dist_old)
             moved_on = bool(reached.any())
         else:
             reached = self._no_reached
         if moved_on:
             tgt = self._target = tk.target()
-        done = tk.index >= tk.count  # tk.done
-        reached_goal = done & act
-        late = act & ~done & (time_r > tgt[:, 2])
-        # rewards: MultiRobotEnv._rewards
-        contacts = (new_robot + new_static).reshape(-1)
-        prev = self._prev_dist.reshape(-1)
-        flat_acts = acts.reshape(-1, 2)
-        if kern is not None:
+        if kern is not None:  # rewards, terminations: one compiled pass
             table = np.empty((len(TERMS) + 1, k * n))
-            kern.reward_table(prev, dist_old, reached, reached_goal, contacts, late, flat_acts,
-                              self._dt, self._reward_weights, table)
+            reached_goal = np.empty(k * n, dtype=bool)
+            terminated = np.empty(k * n, dtype=bool)
+            truncated = np.empty(k * n, dtype=bool)
+            vk = self._vk
+            vk.step_outcomes(act, tk.index, tk.count, self._time, tgt, dist_old, reached,
+                             new_robot, new_static, acts.reshape(-1, 2), self._dt,
+                             self._reward_weights, moved_on, pos, self._collision_terminates,
+                             self._cycle, self._max_cycles, self._prev_dist.reshape(-1), table,
+                             reached_goal, terminated, truncated)
             terms = dict(zip(TERMS, table))
             rewards = table[len(TERMS)]
         else:
-            terms = reward_terms(prev, dist_old, reached, reached_goal, contacts, late,
-                                 flat_acts, self._dt)
-            rewards = total_reward(terms, self.config.reward)
-        prev[:] = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1]) if moved_on else dist_old
-        # terminations: MultiRobotEnv._terminations
-        terminated = reached_goal.copy()
-        if self._collision_terminates:
-            terminated |= act & ~reached_goal & (contacts > 0)
-        if (self._cycle >= self._max_cycles).any():
-            truncated = act & ~terminated & np.repeat(self._cycle >= self._max_cycles, n)
-        else:
-            truncated = np.zeros(k * n, dtype=bool)
+            rewards, terms, reached_goal, terminated, truncated = self._outcomes(
+                act, tgt, dist_old, reached, moved_on, new_robot, new_static, acts)
         self._sense()
         obs = self._observe(stepping)
         terminated = terminated.reshape(k, n)
@@ -600,14 +613,14 @@ class MultiRobotVectorEnv(VectorEnv):
         if everyone:  # rows of robots that did not step are zeros
             rewards = rewards.reshape(k, n)
             infos["contacts_robot"], infos["contacts_static"] = new_robot, new_static
-            for term in TERMS:
-                infos[f"reward_{term}"] = terms[term].reshape(k, n)
+            for term, key in zip(TERMS, _TERM_KEYS):
+                infos[key] = terms[term].reshape(k, n)
         else:
             rewards = np.where(act, rewards, 0.0).reshape(k, n)
             infos["contacts_robot"] = np.where(stepping, new_robot, 0)
             infos["contacts_static"] = np.where(stepping, new_static, 0)
-            for term in TERMS:
-                infos[f"reward_{term}"] = np.where(act, terms[term], 0.0).reshape(k, n)
+            for term, key in zip(TERMS, _TERM_KEYS):
+                infos[key] = np.where(act, terms[term], 0.0).reshape(k, n)
         if not any_ended or not self.autoreset:
             self._last_obs = obs
             return obs, rewards, terminated, truncated, infos
@@ -623,54 +636,88 @@ class MultiRobotVectorEnv(VectorEnv):
         self._last_obs = obs
         return obs, rewards, terminated, truncated, infos
 
+    def _outcomes(self, act: np.ndarray, tgt: np.ndarray, dist_old: np.ndarray,
+                  reached: np.ndarray, moved_on: bool, new_robot: np.ndarray,
+                  new_static: np.ndarray, acts: np.ndarray) -> tuple[Any, ...]:
+        """The numpy code of `mrenv._vector_kernels.step_outcomes` (MRENV_COMPILED=0): rewards,
+        terms, reached_goal, terminated, truncated of the K*N robots; updates `_prev_dist`."""
+        k, n, tk = self.num_envs, self.num_robots, self._tasks
+        pos = self._pos.reshape(k * n, 2)
+        time_r = np.repeat(self._time, n)
+        done = tk.index >= tk.count  # tk.done
+        reached_goal = done & act
+        late = act & ~done & (time_r > tgt[:, 2])
+        # rewards: MultiRobotEnv._rewards
+        contacts = (new_robot + new_static).reshape(-1)
+        prev = self._prev_dist.reshape(-1)
+        terms = reward_terms(prev, dist_old, reached, reached_goal, contacts, late,
+                             acts.reshape(-1, 2), self._dt)
+        rewards = total_reward(terms, self.config.reward)
+        prev[:] = np.hypot(pos[:, 0] - tgt[:, 0], pos[:, 1] - tgt[:, 1]) if moved_on else dist_old
+        # terminations: MultiRobotEnv._terminations
+        terminated = reached_goal.copy()
+        if self._collision_terminates:
+            terminated |= act & ~reached_goal & (contacts > 0)
+        if (self._cycle >= self._max_cycles).any():
+            truncated = act & ~terminated & np.repeat(self._cycle >= self._max_cycles, n)
+        else:
+            truncated = np.zeros(k * n, dtype=bool)
+        return rewards, terms, reached_goal, terminated, truncated
+
     def _simulate(self, acts: np.ndarray) -> None:
         """`MultiRobotEnv._simulate` of every world: one dynamics call for all, then pymunk."""
         k, n, nd = self.num_envs, self.num_robots, self._nd
         if self._holonomic_kernel:  # mrenv.kernels.holonomic_accel: commands + plan_step
-            accel = np.empty((k * n, 2))
             self._kernels.holonomic_accel(acts.reshape(k * n, 2),
                                           self._state.reshape(k * n, 6)[:, 3:5],
                                           self._dyn.max_accel, self._dyn.max_speed, self._dt,
-                                          accel)
-            dd_vel, dd_omega = self._no_dd
+                                          self._accel)
+            world_accel = self._accel_of
+            dd = [self._no_dd] * k  # no diff-drive robot: the same empty arrays for every world
         else:
             cmd = self._dyn.commands(acts.reshape(k * n, 2))
             accel, dd_vel, dd_omega = self._dyn.plan_step(self._state.reshape(k * n, 6), cmd,
                                                           self._dt, self._substeps)
-        accel = accel.reshape(k, n, 2)
-        v_start = self._vel.copy()
+            world_accel = accel.reshape(k, n, 2)
+            dd = [(dd_vel[:, w * nd:(w + 1) * nd], dd_omega[:, w * nd:(w + 1) * nd])
+                  for w in range(k)]
         dt = self._dt
-        state = self._state
+        state = self._state_of
         times = self._time.tolist()
+        next_time = self._next_time
+        if len(next_time) > 100_000:  # episodes that never end: keep the memo small
+            next_time.clear()
         running = self._active.any(axis=1)  # a finished world (autoreset=False) stands still
-        for w, env in enumerate(self.envs):
-            if not running[w]:
+        for w, (env, runs) in enumerate(zip(self.envs, running.tolist())):
+            if not runs:
                 continue
             world = env.world
-            world.step(accel[w], dd_vel[:, w * nd:(w + 1) * nd], dd_omega[:, w * nd:(w + 1) * nd])
-            state[w] = world.read_state()
-            t = round(times[w] + dt, 12)
+            world.step(world_accel[w], *dd[w])
+            world.read_state(out=state[w])
+            t = next_time.get(times[w])
+            if t is None:
+                t = next_time[times[w]] = round(times[w] + dt, 12)
             times[w] = t
             env.time = t
             env.cycle += 1
         self._time[:] = times
         self._cycle += running
-        self._heading[:] = state[..., 0]
-        self._pos[:] = state[..., 1:3]
-        self._vel[:] = state[..., 3:5]
-        self._omega[:] = state[..., 5]
-        np.divide(self._vel - v_start, dt, out=self._acc)
-        self._last_actions[:] = acts
+        # heading, pos, vel, omega from the state read; acc = (new vel - old vel) / dt
+        self._vk.unpack_state(self._state, acts, dt, self._heading, self._pos, self._vel,
+                              self._omega, self._acc, self._last_actions)
+        self._trig_fresh = False
 
     def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
         """`MultiRobotEnv._contacts` of every world: (K, N) contacts begun this step."""
         k, n = self.num_envs, self.num_robots
         new_robot = np.zeros((k, n), dtype=np.int64)
         new_static = np.zeros((k, n), dtype=np.int64)
+        some = False
         for w, env in enumerate(self.envs):
             cs = env.world.pop_contacts()
             if not cs:
                 continue
+            some = True
             t = env.time
             for c in cs:
                 env.contact_log.append((t, c.a, c.b))
@@ -679,8 +726,9 @@ class MultiRobotVectorEnv(VectorEnv):
                 else:
                     new_robot[w, c.a] += 1
                     new_robot[w, c.b] += 1
-        self._robot_contacts += new_robot
-        self._static_contacts += new_static
+        if some:
+            self._robot_contacts += new_robot
+            self._static_contacts += new_static
         return new_robot, new_static
 
     def _retire(self, terminated: np.ndarray, truncated: np.ndarray,
@@ -705,16 +753,19 @@ class MultiRobotVectorEnv(VectorEnv):
     # --- sensing and observations ---------------------------------------------------------------
     def _sense(self) -> None:
         """`MultiRobotEnv._sense` of every world: one lidar call for all the worlds due."""
-        if self._period == 0.0:
-            due = np.ones(self.num_envs, dtype=bool)
+        if self._period == 0.0:  # every world scans every step
+            self._scan_worlds(self._all_worlds)
+            self._scan_time[:] = self._time
+            for env in self.envs:
+                env.scan_time = env.time  # the float _simulate set (== self._time[w])
         else:
             due = (self._scan_time == -math.inf) | (
                 self._time - self._scan_time >= self._period - 1e-9)
-        if due.any():
-            self._scan_worlds(due)
-            self._scan_time[due] = self._time[due]
-            for w in np.flatnonzero(due):
-                self.envs[w].scan_time = float(self._time[w])
+            if due.any():
+                self._scan_worlds(due)
+                self._scan_time[due] = self._time[due]
+                for w in np.flatnonzero(due):
+                    self.envs[w].scan_time = float(self._time[w])
         if not self._ideal_link:  # each world's link (its draws follow its lidar's)
             for env in self.envs:
                 env.link.update(env.time, env.pos, env.vel, env.acc, env.active, env.np_random)
@@ -723,7 +774,7 @@ class MultiRobotVectorEnv(VectorEnv):
         from mrenv.raycast import cast_rays_batch
 
         k = self.num_envs
-        scan_mask = self._active & due[:, None]
+        scan_mask = self._active if due is self._all_worlds else self._active & due[:, None]
         if not scan_mask.any():
             return
         pos, heading, act = self._pos, self._heading, self._active
@@ -754,12 +805,13 @@ class MultiRobotVectorEnv(VectorEnv):
             self._segs[:, self._static_s:] = box.reshape(k, -1, 4)
         self._update_trig()
         scan = self._scan.reshape(-1, self._scan.shape[2])
-        if scan_mask.all():  # written in place
+        if scan_mask.all():  # written in place; the arrays are the kernel's types already
             flat = self._all_robots
-            ranges = cast_rays_batch(pos.reshape(-1, 2), self._dirs, self._world_of,
-                                     self._robot_of, self._lidar_range, self._segs.reshape(-1, 4),
-                                     self._seg_off, self._seg_owner, self._circ.reshape(-1, 3),
-                                     self._circ_off, self._circ_owner, out=scan)
+            self._cast_rays_into(pos.reshape(-1, 2), self._dirs, self._world_of, self._robot_of,
+                                 self._lidar_range, self._segs.reshape(-1, 4), self._seg_off,
+                                 self._seg_owner, self._circ.reshape(-1, 3), self._circ_off,
+                                 self._circ_owner, scan)
+            ranges = scan
         else:
             flat = np.flatnonzero(scan_mask.reshape(-1))
             ranges = cast_rays_batch(pos.reshape(-1, 2)[flat], self._dirs[flat],
@@ -782,6 +834,9 @@ class MultiRobotVectorEnv(VectorEnv):
     def _update_trig(self) -> None:
         """Ray directions and cos / sin of every robot's heading, recomputed for the robots whose
         heading changed (holonomic robots never turn)."""
+        if self._trig_fresh:  # no heading changed since the last call
+            return
+        self._trig_fresh = True
         h = self._heading.reshape(-1)
         turned = np.flatnonzero(h != self._dirs_heading)
         if len(turned):
@@ -807,8 +862,6 @@ class MultiRobotVectorEnv(VectorEnv):
         """`MultiRobotEnv._observe` of every world: (K, N, D) float32, zeros where `emit` is
         False. One compiled pass (`mrenv._vector_kernels.observe`); the peer rows of a link
         that is not ideal come from each world's `PeerLink.rows`."""
-        from mrenv._vector_kernels import observe
-
         k, n = self.num_envs, self.num_robots
         self._update_trig()
         act = self._active
@@ -817,23 +870,20 @@ class MultiRobotVectorEnv(VectorEnv):
         if cfg.silent:
             quiet = self._time >= cfg.silent_after - 1e-9
             sending = act & ~(self._silent[None, :] & quiet[:, None])
-        feats = self._peer_feats
         if self._ideal_link:
-            feats[..., 0:2] = self._pos
-            feats[..., 2:4] = self._vel
-            feats[..., 4:6] = self._acc
             peers_in = self._no_peers
         else:
             peers_in = np.stack([env.link.rows(env.time, env.pos) for env in self.envs]
                                 ).reshape(k, n, -1)
         tk = self._tasks
-        return observe(self._obs_template, self._obs_low, self._obs_high, self._offs,
-                       self._time, self._pos, self._vel, self._acc,
-                       self._cos_h.reshape(k, n), self._sin_h.reshape(k, n), self._omega,
-                       tk.points, tk.count, tk.index,
-                       self._num_wp, self._scan, self._time - self._scan_time, act, sending,
-                       feats, self._link_cfg.max_peers, emit, peers_in,
-                       np.empty((k, n, self._obs_template.shape[1]), dtype=np.float32))
+        out = np.empty((k, n, self._obs_template.shape[1]), dtype=np.float32)
+        self._vk.observe(self._obs_template, self._obs_low, self._obs_high, self._offs,
+                         self._time, self._pos, self._vel, self._acc,
+                         self._cos_h.reshape(k, n), self._sin_h.reshape(k, n), self._omega,
+                         tk.points, tk.count, tk.index,
+                         self._num_wp, self._scan, self._time - self._scan_time, act, sending,
+                         self._footprint, self._link_cfg.max_peers, emit, peers_in, out)
+        return out
 
     def close(self) -> None:
         for env in self.envs:

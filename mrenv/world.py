@@ -119,9 +119,9 @@ class _BatchCalls:
         finally:
             space._locked = False
 
-    def read(self) -> np.ndarray:
-        """A copy of the (N, 6) state, from a view of pymunk's buffer kept while the buffer
-        stays where it is."""
+    def read(self, out: np.ndarray | None = None) -> np.ndarray:
+        """A copy of the (N, 6) state (into `out` when given), from a view of pymunk's buffer
+        kept while the buffer stays where it is."""
         arr = self.state_arr
         arr.num = 0
         _lib.cpSpaceEachBody(self.ptr, self.get_fn, self.get_data)
@@ -129,7 +129,10 @@ class _BatchCalls:
         if view is None or view[0] != arr.arr or arr.num < self.size:
             flat = np.frombuffer(_ffi.buffer(arr.arr, 8 * arr.num), dtype=np.float64)
             view = self._view = (arr.arr, flat[: self.size].reshape(self.size // 6, 6))
-        return view[1].copy()
+        if out is None:
+            return view[1].copy()
+        np.copyto(out, view[1])
+        return out
 
 
 _PYMUNK_SELF_HANDLES = ("_data_handle", "_h")
@@ -287,14 +290,19 @@ class World:
             pass
 
     # --- state --------------------------------------------------------------------------------
-    def read_state(self) -> np.ndarray:
-        """(N, 6) array: angle, x, y, vx, vy, omega of every robot."""
+    def read_state(self, out: np.ndarray | None = None) -> np.ndarray:
+        """(N, 6) array: angle, x, y, vx, vy, omega of every robot (written into `out`, an
+        (N, 6) float64 array, when given: the vector env reads into its stacked state)."""
         if self._calls is not None:
-            return self._calls.read()
+            return self._calls.read(out)
         self._buf.clear()
         pb.get_space_bodies(self.space, _STATE_FIELDS, self._buf)
         flat = np.frombuffer(self._buf.float_buf(), dtype=np.float64)
-        return flat[: self._n * 6].reshape(self._n, 6).copy()
+        state = flat[: self._n * 6].reshape(self._n, 6)
+        if out is None:
+            return state.copy()
+        np.copyto(out, state)
+        return out
 
     def _bind_calls(self) -> None:
         """The direct calls of `_BatchCalls` where this pymunk has what they use."""
