@@ -276,9 +276,10 @@ class MultiRobotVectorEnv(VectorEnv):
         self.autoreset = autoreset
         # the compiled kernels, bound once: an import statement in the step costs a microsecond
         from mrenv import _vector_kernels
-        from mrenv.raycast import cast_rays_into
+        from mrenv.raycast import cast_rays_batch, cast_rays_into
 
         self._vk = _vector_kernels
+        self._cast_rays_batch = cast_rays_batch
         self._cast_rays_into = cast_rays_into
         k, n = len(envs), e0.n
         self._init_spaces(e0, k)
@@ -557,8 +558,8 @@ class MultiRobotVectorEnv(VectorEnv):
         acts = self._check_actions(actions)
         k, n = self.num_envs, self.num_robots
         stepping = self._active.copy()
-        self._simulate(acts)
-        new_robot, new_static = self._contacts()
+        popped = self._simulate(acts)
+        new_robot, new_static = self._contacts(popped)
         tk = self._tasks
         pos = self._pos.reshape(k * n, 2)
         act = stepping.reshape(-1)
@@ -664,8 +665,10 @@ class MultiRobotVectorEnv(VectorEnv):
             truncated = np.zeros(k * n, dtype=bool)
         return rewards, terms, reached_goal, terminated, truncated
 
-    def _simulate(self, acts: np.ndarray) -> None:
-        """`MultiRobotEnv._simulate` of every world: one dynamics call for all, then pymunk."""
+    def _simulate(self, acts: np.ndarray) -> list[tuple[int, Any, list]]:
+        """`MultiRobotEnv._simulate` of every world: one dynamics call for all, then pymunk;
+        returns (world, env, contacts) for the worlds whose pymunk step began contacts (popped
+        in the same pass over the worlds, for `_contacts`)."""
         k, n, nd = self.num_envs, self.num_robots, self._nd
         if self._holonomic_kernel:  # mrenv.kernels.holonomic_accel: commands + plan_step
             self._kernels.holonomic_accel(acts.reshape(k * n, 2),
@@ -688,12 +691,16 @@ class MultiRobotVectorEnv(VectorEnv):
         if len(next_time) > 100_000:  # episodes that never end: keep the memo small
             next_time.clear()
         running = self._active.any(axis=1)  # a finished world (autoreset=False) stands still
+        popped = []
         for w, (env, runs) in enumerate(zip(self.envs, running.tolist())):
             if not runs:
                 continue
             world = env.world
             world.step(world_accel[w], *dd[w])
             world.read_state(out=state[w])
+            cs = world.pop_contacts()
+            if cs:
+                popped.append((w, env, cs))
             t = next_time.get(times[w])
             if t is None:
                 t = next_time[times[w]] = round(times[w] + dt, 12)
@@ -706,18 +713,15 @@ class MultiRobotVectorEnv(VectorEnv):
         self._vk.unpack_state(self._state, acts, dt, self._heading, self._pos, self._vel,
                               self._omega, self._acc, self._last_actions)
         self._trig_fresh = False
+        return popped
 
-    def _contacts(self) -> tuple[np.ndarray, np.ndarray]:
-        """`MultiRobotEnv._contacts` of every world: (K, N) contacts begun this step."""
+    def _contacts(self, popped: list[tuple[int, Any, list]]) -> tuple[np.ndarray, np.ndarray]:
+        """`MultiRobotEnv._contacts` of every world from the contacts `_simulate` popped:
+        (K, N) contacts begun this step."""
         k, n = self.num_envs, self.num_robots
         new_robot = np.zeros((k, n), dtype=np.int64)
         new_static = np.zeros((k, n), dtype=np.int64)
-        some = False
-        for w, env in enumerate(self.envs):
-            cs = env.world.pop_contacts()
-            if not cs:
-                continue
-            some = True
+        for w, env, cs in popped:
             t = env.time
             for c in cs:
                 env.contact_log.append((t, c.a, c.b))
@@ -726,7 +730,7 @@ class MultiRobotVectorEnv(VectorEnv):
                 else:
                     new_robot[w, c.a] += 1
                     new_robot[w, c.b] += 1
-        if some:
+        if popped:
             self._robot_contacts += new_robot
             self._static_contacts += new_static
         return new_robot, new_static
@@ -771,8 +775,6 @@ class MultiRobotVectorEnv(VectorEnv):
                 env.link.update(env.time, env.pos, env.vel, env.acc, env.active, env.np_random)
 
     def _scan_worlds(self, due: np.ndarray) -> None:
-        from mrenv.raycast import cast_rays_batch
-
         k = self.num_envs
         scan_mask = self._active if due is self._all_worlds else self._active & due[:, None]
         if not scan_mask.any():
@@ -814,11 +816,12 @@ class MultiRobotVectorEnv(VectorEnv):
             ranges = scan
         else:
             flat = np.flatnonzero(scan_mask.reshape(-1))
-            ranges = cast_rays_batch(pos.reshape(-1, 2)[flat], self._dirs[flat],
-                                     self._world_of[flat], self._robot_of[flat],
-                                     self._lidar_range, self._segs.reshape(-1, 4), self._seg_off,
-                                     self._seg_owner, self._circ.reshape(-1, 3), self._circ_off,
-                                     self._circ_owner)
+            ranges = self._cast_rays_batch(pos.reshape(-1, 2)[flat], self._dirs[flat],
+                                           self._world_of[flat], self._robot_of[flat],
+                                           self._lidar_range, self._segs.reshape(-1, 4),
+                                           self._seg_off, self._seg_owner,
+                                           self._circ.reshape(-1, 3), self._circ_off,
+                                           self._circ_owner)
         if self._noise > 0.0 or self._dropout > 0.0:  # each world's draws, from its generator
             lo = 0
             world_of = self._world_of[flat]
