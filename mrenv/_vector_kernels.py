@@ -147,10 +147,11 @@ def step_outcomes(act, index, count, time, target, dist_old, reached, new_robot,
                   prev_dist, table, reached_goal, terminated,
                   truncated):  # pragma: no cover - compiled
     """`MultiRobotVectorEnv.step` after the task update, for the K*N robots (world m // N):
-    reached_goal (done and stepping), the reward `table` of `mrenv.kernels.reward_table`
-    (its terms then their sum), `prev_dist` for the next step (the distance to the new target
-    when some robot `moved_on`, else `dist_old`), terminated and truncated (K*N bool), with the
-    numpy code's operations."""
+    reached_goal (done and stepping), the reward `table` of `mrenv.kernels.reward_table` (its
+    terms then their sum; zeros for the robots not in `act`), `prev_dist` for the next step
+    (the distance to the new target when some robot `moved_on`, else `dist_old`), terminated
+    and truncated (K*N bool), with the numpy code's operations. Returns whether any robot
+    ended (terminated or truncated)."""
     n = new_robot.shape[1]
     total = act.shape[0]
     late = np.empty(total, dtype=np.bool_)
@@ -163,8 +164,12 @@ def step_outcomes(act, index, count, time, target, dist_old, reached, new_robot,
         contacts[m] = new_robot[w, m - w * n] + new_static[w, m - w * n]
     reward_table(prev_dist, dist_old, reached, reached_goal, contacts, late, actions, dt,
                  weights, table)
+    any_end = False
     for m in range(total):
         w = m // n
+        if not act[m]:  # a robot that did not step: zero terms and reward (np.where's zeros)
+            for q in range(table.shape[0]):
+                table[q, m] = 0.0
         if moved_on:
             prev_dist[m] = math.hypot(pos[m, 0] - target[m, 0], pos[m, 1] - target[m, 1])
         else:
@@ -172,3 +177,5 @@ def step_outcomes(act, index, count, time, target, dist_old, reached, new_robot,
         end = reached_goal[m] or (collision_terminates and act[m] and contacts[m] > 0)
         terminated[m] = end
         truncated[m] = act[m] and not end and cycle[w] >= max_cycles
+        any_end = any_end or end or truncated[m]
+    return any_end

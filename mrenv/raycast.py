@@ -53,12 +53,13 @@ _CULL_MARGIN = 1e-6
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def _kernel(origins, dirs, world, self_id, max_range, segments, seg_off, seg_owner,
-            circles, circ_off, circ_owner, out):
-    m_total, r = out.shape
+            circles, circ_off, circ_owner, rows, out):
+    r = out.shape[1]
     # primitives farther than this from the origin cannot be hit within max_range (the margin
     # keeps rounding from deciding: a hit they could give would lie beyond max_range anyway)
     reach = max_range + _CULL_MARGIN
-    for m in range(m_total):
+    for j in range(rows.shape[0]):  # the robots to scan: out[m] for m in rows, others untouched
+        m = rows[j]
         w = world[m]
         me = self_id[m]
         ox = origins[m, 0]
@@ -169,16 +170,18 @@ def cast_rays_batch(
     circles = _f64(circles, 2).reshape(-1, 3)
     _kernel(origins, dirs, _i64(world), _i64(self_id), float(max_range), segments,
             _i64(segment_offsets), _i64(segment_owner), circles, _i64(circle_offsets),
-            _i64(circle_owner), out)
+            _i64(circle_owner), np.arange(m), out)
     return out
 
 
 cast_rays_into = _kernel
 """`cast_rays_batch`'s kernel, called as `cast_rays_into(origins, dirs, world, self_id,
 max_range, segments, segment_offsets, segment_owner, circles, circle_offsets, circle_owner,
-out)`: no conversion and no check, for a caller whose arrays already are what `cast_rays_batch`
-converts them to (float64 / int64, `out` C-contiguous); returns nothing. The vector env casts
-so every step: the conversions cost more than a tenth of the cast."""
+rows, out)`: the rays of the robots `rows` (int64 indices into origins) into those rows of
+`out` (M, R), its other rows untouched; no conversion and no check, for a caller whose arrays
+already are what `cast_rays_batch` converts them to (float64 / int64, `out` C-contiguous);
+returns nothing. The vector env casts so every step: the conversions cost more than a tenth of
+the cast, and the robots still running are scanned in place without gathering their rows."""
 
 
 def cast_rays_world(
@@ -226,7 +229,7 @@ def scan_one_world(origins: np.ndarray, dirs: np.ndarray, self_id: np.ndarray | 
     world, ids, seg_off, circ_off = fixed
     out = np.empty((m, dirs.shape[2]))
     _kernel(origins, dirs, world, ids if self_id is None else self_id, max_range, segments,
-            seg_off, segment_owner, circles, circ_off, circle_owner, out)
+            seg_off, segment_owner, circles, circ_off, circle_owner, ids, out)
     return out
 
 

@@ -360,11 +360,20 @@ class MultiRobotVectorEnv(VectorEnv):
         self._num_wp = e0.layout.num_waypoints
         self._world_of = np.repeat(np.arange(k, dtype=np.int64), n)
         self._robot_of = np.tile(np.arange(n, dtype=np.int64), k)
-        self._all_robots = np.arange(k * n)
+        self._all_robots = np.arange(k * n, dtype=np.int64)
         self._dirs = np.zeros((k * n, 2, r))  # ray directions of every robot, by heading
         self._dirs_heading = np.full(k * n, np.nan)
         self._cos_h = np.zeros(k * n)
         self._sin_h = np.zeros(k * n)
+        # (K*N, ...) and (K, N) views of the stacked arrays, made once: a reshape costs a call
+        self._pos_flat = self._pos.reshape(k * n, 2)
+        self._state_vel = self._state.reshape(k * n, 6)[:, 3:5]
+        self._prev_flat = self._prev_dist.reshape(k * n)
+        self._scan_flat = self._scan.reshape(k * n, r)
+        self._heading_flat = self._heading.reshape(k * n)
+        self._cos_kn = self._cos_h.reshape(k, n)
+        self._sin_kn = self._sin_h.reshape(k, n)
+        self._wp_index = self._tasks.index.reshape(k, n)
         self._all_circles = bool(self._circle_robot.all())
         self._circles_active: np.ndarray | None = None  # the mask the robot radii were set for
 
@@ -422,6 +431,8 @@ class MultiRobotVectorEnv(VectorEnv):
         self._seg_owner = np.tile(seg_owner, k)
         self._circ_owner = np.tile(circ_owner, k)
         self._seg_off = np.arange(k + 1, dtype=np.int64) * (s + nb)
+        self._segs_flat = segs.reshape(-1, 4)
+        self._circ_flat = circ.reshape(-1, 3)
         self._circ_off = np.arange(k + 1, dtype=np.int64) * (c + nc)
         self._static_s, self._static_c = s, c
 
@@ -528,10 +539,14 @@ class MultiRobotVectorEnv(VectorEnv):
         return np.stack([obs[a] for a in env.possible_agents])
 
     # --- step -----------------------------------------------------------------------------------
-    def _check_actions(self, actions: Any) -> np.ndarray:
+    def _check_actions(self, actions: Any, everyone: bool | None = None) -> np.ndarray:
+        """`actions` checked and clipped (rows of inactive robots zeros); `everyone`: whether
+        every robot is active (None: look)."""
         a = _action_array(actions, (self.num_envs, self.num_robots, 2))
         act = self._active
-        if act.all():  # the common case: the check and the clip in one pass
+        if everyone is None:
+            everyone = bool(act.all())
+        if everyone:  # the common case: the check and the clip in one pass
             kern = self._kernels
             if kern is None:
                 if np.isfinite(a).all():
@@ -555,15 +570,15 @@ class MultiRobotVectorEnv(VectorEnv):
         """One control step of every world (see the module docstring for what is returned)."""
         if not self._ready:
             raise MrenvError("step() called before reset(); call reset() first")
-        acts = self._check_actions(actions)
+        everyone = bool(self._active.all())  # every robot of every world steps
+        acts = self._check_actions(actions, everyone)
         k, n = self.num_envs, self.num_robots
         stepping = self._active.copy()
-        popped = self._simulate(acts)
+        popped = self._simulate(acts, everyone)
         new_robot, new_static = self._contacts(popped)
         tk = self._tasks
-        pos = self._pos.reshape(k * n, 2)
+        pos = self._pos_flat
         act = stepping.reshape(-1)
-        everyone = act.all()
         # tasks: MultiRobotEnv._tasks over all worlds (TaskTracker.distance, with the target
         # kept: unless a waypoint is reached it is also the target after the update)
         tgt = self._target  # every robot's current waypoint, kept until it moves on
@@ -583,49 +598,54 @@ class MultiRobotVectorEnv(VectorEnv):
         if moved_on:
             tgt = self._target = tk.target()
         if kern is not None:  # rewards, terminations: one compiled pass
-            table = np.empty((len(TERMS) + 1, k * n))
+            table = np.empty((len(TERMS) + 1, k, n))  # the terms' and rewards' (K, N) rows
             reached_goal = np.empty(k * n, dtype=bool)
             terminated = np.empty(k * n, dtype=bool)
             truncated = np.empty(k * n, dtype=bool)
             vk = self._vk
-            vk.step_outcomes(act, tk.index, tk.count, self._time, tgt, dist_old, reached,
-                             new_robot, new_static, acts.reshape(-1, 2), self._dt,
-                             self._reward_weights, moved_on, pos, self._collision_terminates,
-                             self._cycle, self._max_cycles, self._prev_dist.reshape(-1), table,
-                             reached_goal, terminated, truncated)
+            any_ended = vk.step_outcomes(
+                act, tk.index, tk.count, self._time, tgt, dist_old, reached, new_robot,
+                new_static, acts.reshape(-1, 2), self._dt, self._reward_weights, moved_on, pos,
+                self._collision_terminates, self._cycle, self._max_cycles, self._prev_flat,
+                table.reshape(len(TERMS) + 1, k * n), reached_goal, terminated, truncated)
             terms = dict(zip(TERMS, table))
             rewards = table[len(TERMS)]
         else:
             rewards, terms, reached_goal, terminated, truncated = self._outcomes(
                 act, tgt, dist_old, reached, moved_on, new_robot, new_static, acts)
-        self._sense()
+            any_ended = bool((terminated | truncated).any())
+        self._sense(everyone)
         obs = self._observe(stepping)
         terminated = terminated.reshape(k, n)
         truncated = truncated.reshape(k, n)
-        ended = terminated | truncated
-        any_ended = bool(ended.any())
         if any_ended:
             self._retire(terminated, truncated, collided=~reached_goal.reshape(k, n))
         infos: dict[str, np.ndarray] = {
             "time": self._time.copy(), "cycle": self._cycle.copy(),
             "outcome": self._outcome.copy(),
-            "waypoint_index": tk.index.reshape(k, n).copy(),
+            "waypoint_index": self._wp_index.copy(),
         }
-        if everyone:  # rows of robots that did not step are zeros
+        # rows of robots that did not step are zeros
+        if kern is not None:  # (K, N) rows already, with step_outcomes's zeros
+            for term, key in zip(TERMS, _TERM_KEYS):
+                infos[key] = terms[term]
+        elif everyone:
             rewards = rewards.reshape(k, n)
-            infos["contacts_robot"], infos["contacts_static"] = new_robot, new_static
             for term, key in zip(TERMS, _TERM_KEYS):
                 infos[key] = terms[term].reshape(k, n)
         else:
             rewards = np.where(act, rewards, 0.0).reshape(k, n)
-            infos["contacts_robot"] = np.where(stepping, new_robot, 0)
-            infos["contacts_static"] = np.where(stepping, new_static, 0)
             for term, key in zip(TERMS, _TERM_KEYS):
                 infos[key] = np.where(act, terms[term], 0.0).reshape(k, n)
+        if everyone:
+            infos["contacts_robot"], infos["contacts_static"] = new_robot, new_static
+        else:
+            infos["contacts_robot"] = np.where(stepping, new_robot, 0)
+            infos["contacts_static"] = np.where(stepping, new_static, 0)
         if not any_ended or not self.autoreset:
             self._last_obs = obs
             return obs, rewards, terminated, truncated, infos
-        done_worlds = ended.any(axis=1) & ~self._active.any(axis=1)
+        done_worlds = (terminated | truncated).any(axis=1) & ~self._active.any(axis=1)
         if done_worlds.any():
             final = np.zeros_like(obs)
             for w in np.flatnonzero(done_worlds):
@@ -665,14 +685,13 @@ class MultiRobotVectorEnv(VectorEnv):
             truncated = np.zeros(k * n, dtype=bool)
         return rewards, terms, reached_goal, terminated, truncated
 
-    def _simulate(self, acts: np.ndarray) -> list[tuple[int, Any, list]]:
+    def _simulate(self, acts: np.ndarray, everyone: bool = False) -> list[tuple[int, Any, list]]:
         """`MultiRobotEnv._simulate` of every world: one dynamics call for all, then pymunk;
         returns (world, env, contacts) for the worlds whose pymunk step began contacts (popped
-        in the same pass over the worlds, for `_contacts`)."""
+        in the same pass over the worlds, for `_contacts`). `everyone`: every robot active."""
         k, n, nd = self.num_envs, self.num_robots, self._nd
         if self._holonomic_kernel:  # mrenv.kernels.holonomic_accel: commands + plan_step
-            self._kernels.holonomic_accel(acts.reshape(k * n, 2),
-                                          self._state.reshape(k * n, 6)[:, 3:5],
+            self._kernels.holonomic_accel(acts.reshape(k * n, 2), self._state_vel,
                                           self._dyn.max_accel, self._dyn.max_speed, self._dt,
                                           self._accel)
             world_accel = self._accel_of
@@ -690,7 +709,8 @@ class MultiRobotVectorEnv(VectorEnv):
         next_time = self._next_time
         if len(next_time) > 100_000:  # episodes that never end: keep the memo small
             next_time.clear()
-        running = self._active.any(axis=1)  # a finished world (autoreset=False) stands still
+        # a finished world (autoreset=False) stands still
+        running = self._all_worlds if everyone else self._active.any(axis=1)
         popped = []
         for w, (env, runs) in enumerate(zip(self.envs, running.tolist())):
             if not runs:
@@ -755,10 +775,11 @@ class MultiRobotVectorEnv(VectorEnv):
             env.agents = [a for a in env.agents if env.active[env.agent_index[a]]]
 
     # --- sensing and observations ---------------------------------------------------------------
-    def _sense(self) -> None:
-        """`MultiRobotEnv._sense` of every world: one lidar call for all the worlds due."""
+    def _sense(self, everyone: bool = False) -> None:
+        """`MultiRobotEnv._sense` of every world: one lidar call for all the worlds due
+        (`everyone`: every robot is active)."""
         if self._period == 0.0:  # every world scans every step
-            self._scan_worlds(self._all_worlds)
+            self._scan_worlds(self._all_worlds, everyone)
             self._scan_time[:] = self._time
             for env in self.envs:
                 env.scan_time = env.time  # the float _simulate set (== self._time[w])
@@ -774,10 +795,11 @@ class MultiRobotVectorEnv(VectorEnv):
             for env in self.envs:
                 env.link.update(env.time, env.pos, env.vel, env.acc, env.active, env.np_random)
 
-    def _scan_worlds(self, due: np.ndarray) -> None:
+    def _scan_worlds(self, due: np.ndarray, everyone: bool = False) -> None:
         k = self.num_envs
+        everyone = everyone and due is self._all_worlds  # every robot scans
         scan_mask = self._active if due is self._all_worlds else self._active & due[:, None]
-        if not scan_mask.any():
+        if not everyone and not scan_mask.any():
             return
         pos, heading, act = self._pos, self._heading, self._active
         if self._n_circ_robots:
@@ -806,23 +828,15 @@ class MultiRobotVectorEnv(VectorEnv):
             box[~act[:, bi]] = np.nan
             self._segs[:, self._static_s:] = box.reshape(k, -1, 4)
         self._update_trig()
-        scan = self._scan.reshape(-1, self._scan.shape[2])
-        if scan_mask.all():  # written in place; the arrays are the kernel's types already
-            flat = self._all_robots
-            self._cast_rays_into(pos.reshape(-1, 2), self._dirs, self._world_of, self._robot_of,
-                                 self._lidar_range, self._segs.reshape(-1, 4), self._seg_off,
-                                 self._seg_owner, self._circ.reshape(-1, 3), self._circ_off,
-                                 self._circ_owner, scan)
-            ranges = scan
-        else:
-            flat = np.flatnonzero(scan_mask.reshape(-1))
-            ranges = self._cast_rays_batch(pos.reshape(-1, 2)[flat], self._dirs[flat],
-                                           self._world_of[flat], self._robot_of[flat],
-                                           self._lidar_range, self._segs.reshape(-1, 4),
-                                           self._seg_off, self._seg_owner,
-                                           self._circ.reshape(-1, 3), self._circ_off,
-                                           self._circ_owner)
+        scan = self._scan_flat
+        flat = (self._all_robots if everyone or scan_mask.all()
+                else np.flatnonzero(scan_mask.reshape(-1)))
         if self._noise > 0.0 or self._dropout > 0.0:  # each world's draws, from its generator
+            ranges = self._cast_rays_batch(self._pos_flat[flat], self._dirs[flat],
+                                           self._world_of[flat], self._robot_of[flat],
+                                           self._lidar_range, self._segs_flat, self._seg_off,
+                                           self._seg_owner, self._circ_flat, self._circ_off,
+                                           self._circ_owner)
             lo = 0
             world_of = self._world_of[flat]
             for w in np.flatnonzero(due):
@@ -831,8 +845,12 @@ class MultiRobotVectorEnv(VectorEnv):
                     continue
                 ranges[lo:lo + m] = self._noisy(ranges[lo:lo + m], self.envs[w].np_random)
                 lo += m
-        if ranges is not scan:
             scan[flat] = ranges
+        else:  # the rows of the robots scanned, in place (the arrays are the kernel's types)
+            self._cast_rays_into(self._pos_flat, self._dirs, self._world_of, self._robot_of,
+                                 self._lidar_range, self._segs_flat, self._seg_off,
+                                 self._seg_owner, self._circ_flat, self._circ_off,
+                                 self._circ_owner, flat, scan)
 
     def _update_trig(self) -> None:
         """Ray directions and cos / sin of every robot's heading, recomputed for the robots whose
@@ -840,7 +858,7 @@ class MultiRobotVectorEnv(VectorEnv):
         if self._trig_fresh:  # no heading changed since the last call
             return
         self._trig_fresh = True
-        h = self._heading.reshape(-1)
+        h = self._heading_flat
         turned = np.flatnonzero(h != self._dirs_heading)
         if len(turned):
             theta = h[turned, None] + self._angles[None, :]
@@ -882,7 +900,7 @@ class MultiRobotVectorEnv(VectorEnv):
         out = np.empty((k, n, self._obs_template.shape[1]), dtype=np.float32)
         self._vk.observe(self._obs_template, self._obs_low, self._obs_high, self._offs,
                          self._time, self._pos, self._vel, self._acc,
-                         self._cos_h.reshape(k, n), self._sin_h.reshape(k, n), self._omega,
+                         self._cos_kn, self._sin_kn, self._omega,
                          tk.points, tk.count, tk.index,
                          self._num_wp, self._scan, self._time - self._scan_time, act, sending,
                          self._footprint, self._link_cfg.max_peers, emit, peers_in, out)

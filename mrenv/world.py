@@ -131,7 +131,7 @@ class _BatchCalls:
             view = self._view = (arr.arr, flat[: self.size].reshape(self.size // 6, 6))
         if out is None:
             return view[1].copy()
-        np.copyto(out, view[1])
+        out[...] = view[1]  # a slot assignment: np.copyto dispatches in Python first
         return out
 
 
@@ -301,7 +301,7 @@ class World:
         state = flat[: self._n * 6].reshape(self._n, 6)
         if out is None:
             return state.copy()
-        np.copyto(out, state)
+        out[...] = state
         return out
 
     def _bind_calls(self) -> None:
