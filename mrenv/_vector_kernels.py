@@ -124,13 +124,17 @@ def unpack_state(state, acts, dt, heading, pos, vel, omega, acc,
                  last_actions):  # pragma: no cover - compiled
     """The (K, N, 6) bodies' state read (angle, x, y, vx, vy, omega) into heading, pos, vel
     and omega; acc = (new vel - old vel) / dt (as numpy subtracts, then divides);
-    last_actions = acts. Replaces seven numpy calls of every vector step."""
+    last_actions = acts. Replaces seven numpy calls of every vector step. Returns whether
+    some heading changed (holonomic robots never turn)."""
+    turned = False
     for k in range(state.shape[0]):
         for i in range(state.shape[1]):
             vx = state[k, i, 3]
             vy = state[k, i, 4]
             acc[k, i, 0] = (vx - vel[k, i, 0]) / dt
             acc[k, i, 1] = (vy - vel[k, i, 1]) / dt
+            if state[k, i, 0] != heading[k, i]:
+                turned = True
             heading[k, i] = state[k, i, 0]
             pos[k, i, 0] = state[k, i, 1]
             pos[k, i, 1] = state[k, i, 2]
@@ -139,6 +143,7 @@ def unpack_state(state, acts, dt, heading, pos, vel, omega, acc,
             omega[k, i] = state[k, i, 5]
             last_actions[k, i, 0] = acts[k, i, 0]
             last_actions[k, i, 1] = acts[k, i, 1]
+    return turned
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, error_model="numpy")

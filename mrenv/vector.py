@@ -322,6 +322,9 @@ class MultiRobotVectorEnv(VectorEnv):
         self._accel_of = list(self._accel.reshape(k, n, 2))
         self._state_of = list(self._state)  # world w's (N, 6) rows, read into in place
         self._all_worlds = np.ones(k, dtype=bool)
+        self._all_true = [True] * k
+        self._no_age = np.zeros(k)  # the lidar's age in every world when it scans every step
+        self._no_dd_of = [self._no_dd] * k
         self._trig_fresh = False  # whether _dirs, _cos_h, _sin_h follow the current headings
         # time -> the time a step later, round(time + dt, 12) as MultiRobotEnv rounds it: the
         # worlds go through the same few times, and round(x, 12) costs half a microsecond
@@ -376,6 +379,7 @@ class MultiRobotVectorEnv(VectorEnv):
         self._wp_index = self._tasks.index.reshape(k, n)
         self._all_circles = bool(self._circle_robot.all())
         self._circles_active: np.ndarray | None = None  # the mask the robot radii were set for
+        self._circles_all = False  # whether that mask was all True
 
     # --- state of the worlds ------------------------------------------------------------------
     @property
@@ -695,7 +699,7 @@ class MultiRobotVectorEnv(VectorEnv):
                                           self._dyn.max_accel, self._dyn.max_speed, self._dt,
                                           self._accel)
             world_accel = self._accel_of
-            dd = [self._no_dd] * k  # no diff-drive robot: the same empty arrays for every world
+            dd = self._no_dd_of  # no diff-drive robot: the same empty arrays for every world
         else:
             cmd = self._dyn.commands(acts.reshape(k * n, 2))
             accel, dd_vel, dd_omega = self._dyn.plan_step(self._state.reshape(k * n, 6), cmd,
@@ -712,7 +716,8 @@ class MultiRobotVectorEnv(VectorEnv):
         # a finished world (autoreset=False) stands still
         running = self._all_worlds if everyone else self._active.any(axis=1)
         popped = []
-        for w, (env, runs) in enumerate(zip(self.envs, running.tolist())):
+        for w, (env, runs) in enumerate(zip(self.envs, self._all_true if everyone
+                                            else running.tolist())):
             if not runs:
                 continue
             world = env.world
@@ -730,9 +735,9 @@ class MultiRobotVectorEnv(VectorEnv):
         self._time[:] = times
         self._cycle += running
         # heading, pos, vel, omega from the state read; acc = (new vel - old vel) / dt
-        self._vk.unpack_state(self._state, acts, dt, self._heading, self._pos, self._vel,
-                              self._omega, self._acc, self._last_actions)
-        self._trig_fresh = False
+        if self._vk.unpack_state(self._state, acts, dt, self._heading, self._pos, self._vel,
+                                 self._omega, self._acc, self._last_actions):
+            self._trig_fresh = False  # some heading changed
         return popped
 
     def _contacts(self, popped: list[tuple[int, Any, list]]) -> tuple[np.ndarray, np.ndarray]:
@@ -797,9 +802,9 @@ class MultiRobotVectorEnv(VectorEnv):
 
     def _scan_worlds(self, due: np.ndarray, everyone: bool = False) -> None:
         k = self.num_envs
-        everyone = everyone and due is self._all_worlds  # every robot scans
+        scans_all = everyone and due is self._all_worlds  # every robot scans
         scan_mask = self._active if due is self._all_worlds else self._active & due[:, None]
-        if not everyone and not scan_mask.any():
+        if not scans_all and not scan_mask.any():
             return
         pos, heading, act = self._pos, self._heading, self._active
         if self._n_circ_robots:
@@ -808,12 +813,13 @@ class MultiRobotVectorEnv(VectorEnv):
                 rc[..., 0:2] = pos
             else:
                 rc[..., 0:2] = pos[:, self._circle_robot]
-            if self._circles_active is not None and not np.array_equal(
-                    self._circles_active, act):
+            if self._circles_active is not None and not (everyone and self._circles_all) \
+                    and not np.array_equal(self._circles_active, act):
                 self._circles_active = None
             if self._circles_active is None:  # radius, NaN for robots that left (never hit)
                 rc[..., 2] = np.where(act[:, self._circle_robot], self._robot_radius, np.nan)
                 self._circles_active = act.copy()
+                self._circles_all = bool(act.all())  # the radii were set with everyone in
         if self._n_box_robots:
             bi = self._box_robot
             half_l, half_w = self._half_l, self._half_w
@@ -829,7 +835,7 @@ class MultiRobotVectorEnv(VectorEnv):
             self._segs[:, self._static_s:] = box.reshape(k, -1, 4)
         self._update_trig()
         scan = self._scan_flat
-        flat = (self._all_robots if everyone or scan_mask.all()
+        flat = (self._all_robots if scans_all or scan_mask.all()
                 else np.flatnonzero(scan_mask.reshape(-1)))
         if self._noise > 0.0 or self._dropout > 0.0:  # each world's draws, from its generator
             ranges = self._cast_rays_batch(self._pos_flat[flat], self._dirs[flat],
@@ -897,12 +903,14 @@ class MultiRobotVectorEnv(VectorEnv):
             peers_in = np.stack([env.link.rows(env.time, env.pos) for env in self.envs]
                                 ).reshape(k, n, -1)
         tk = self._tasks
+        # every world scanned this step without a lidar rate: time - scan_time is 0 everywhere
+        scan_age = self._no_age if self._period == 0.0 else self._time - self._scan_time
         out = np.empty((k, n, self._obs_template.shape[1]), dtype=np.float32)
         self._vk.observe(self._obs_template, self._obs_low, self._obs_high, self._offs,
                          self._time, self._pos, self._vel, self._acc,
                          self._cos_kn, self._sin_kn, self._omega,
                          tk.points, tk.count, tk.index,
-                         self._num_wp, self._scan, self._time - self._scan_time, act, sending,
+                         self._num_wp, self._scan, scan_age, act, sending,
                          self._footprint, self._link_cfg.max_peers, emit, peers_in, out)
         return out
 
