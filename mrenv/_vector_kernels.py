@@ -184,3 +184,27 @@ def step_outcomes(act, index, count, time, target, dist_old, reached, new_robot,
         truncated[m] = act[m] and not end and cycle[w] >= max_cycles
         any_end = any_end or end or truncated[m]
     return any_end
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def clip_active(actions, active, out):  # pragma: no cover - compiled
+    """out (K, N, 2) = actions clipped to [-1, 1] (as np.maximum, then np.minimum) for the
+    `active` (K, N) robots, 0 for the others whatever they hold; returns -1, or the flat index
+    k * N + i of the first active robot whose row is not finite (out is then partly written)."""
+    n = active.shape[1]
+    for k in range(active.shape[0]):
+        for i in range(n):
+            if not active[k, i]:
+                out[k, i, 0] = 0.0
+                out[k, i, 1] = 0.0
+                continue
+            for c in range(2):
+                v = actions[k, i, c]
+                if not math.isfinite(v):
+                    return k * n + i
+                if v < -1.0:
+                    v = -1.0
+                if v > 1.0:
+                    v = 1.0
+                out[k, i, c] = v
+    return -1

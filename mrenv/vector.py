@@ -66,7 +66,7 @@ import math
 import multiprocessing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NoReturn
 
 import gymnasium
 import numpy as np
@@ -544,30 +544,31 @@ class MultiRobotVectorEnv(VectorEnv):
 
     # --- step -----------------------------------------------------------------------------------
     def _check_actions(self, actions: Any, everyone: bool | None = None) -> np.ndarray:
-        """`actions` checked and clipped (rows of inactive robots zeros); `everyone`: whether
-        every robot is active (None: look)."""
+        """`actions` checked and clipped, zeros in the rows of inactive robots; `everyone`:
+        whether every robot is active (None: look)."""
         a = _action_array(actions, (self.num_envs, self.num_robots, 2))
         act = self._active
+        if self._kernels is not None:  # the check, the clip and the zeros in one pass
+            out = np.empty(a.shape)
+            bad = self._vk.clip_active(a, act, out)
+            if bad < 0:
+                return out
+            self._raise_action(a, *divmod(bad, self.num_robots))
         if everyone is None:
             everyone = bool(act.all())
-        if everyone:  # the common case: the check and the clip in one pass
-            kern = self._kernels
-            if kern is None:
-                if np.isfinite(a).all():
-                    return np.clip(a, -1.0, 1.0)
-            else:
-                out = np.empty(a.shape)  # C order: its reshape is a view
-                if kern.clip_actions(a.reshape(-1, 2), self._all_robots, out.reshape(-1, 2)):
-                    return out
+        if everyone and np.isfinite(a).all():
+            return np.clip(a, -1.0, 1.0)
         ok = np.isfinite(a).all(axis=2)
         if not ok[act].all():
-            k, i = (int(x[0]) for x in np.nonzero(act & ~ok))
-            raise ActionError(f"action of world {k}, {self.possible_agents[i]!r} contains NaN or "
-                              f"inf: {a[k, i].tolist()}; allowed: finite values (clipped to "
-                              "[-1, 1]); rows of inactive robots are ignored")
+            self._raise_action(a, *(int(x[0]) for x in np.nonzero(act & ~ok)))
         out = np.where(act[..., None], a, 0.0)
         np.clip(out, -1.0, 1.0, out=out)
         return out
+
+    def _raise_action(self, a: np.ndarray, k: int, i: int) -> NoReturn:
+        raise ActionError(f"action of world {k}, {self.possible_agents[i]!r} contains NaN or "
+                          f"inf: {a[k, i].tolist()}; allowed: finite values (clipped to "
+                          "[-1, 1]); rows of inactive robots are ignored")
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           dict[str, np.ndarray]]:
