@@ -13,6 +13,7 @@ deadlock rule, a tracker), so `act` does not re-check options. Times in s, dista
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any, Literal, get_args, get_type_hints
@@ -284,7 +285,9 @@ class GuidanceConfig:
     `clearance`, the aim moves to the farthest point in sight along a shortest path through a
     grid of `cell` m reaching `window` m around the robot (cells within `margin` more of a return
     cost up to `margin_cost` extra; returns remembered for `memory` s; the path searched again
-    every `period` s)."""
+    every `period` s). With the next waypoint beyond the grid the path ends at the border cell,
+    within `goal_cone` rad of the waypoint's direction (pi: any), that minimises path cost plus
+    straight distance to the waypoint."""
 
     mode: GuidanceMode = "grid"
     cell: float = 0.1
@@ -293,12 +296,15 @@ class GuidanceConfig:
     clearance: float = 0.15
     margin: float = 0.3
     margin_cost: float = 4.0
+    goal_cone: float = 2.0 * math.pi / 3.0
     memory: float = 5.0
 
     def __post_init__(self) -> None:
         _check_choices(self)
         _check_numbers(self, positive=("cell", "window"),
                        non_negative=("clearance", "margin", "margin_cost", "memory", "period"))
+        check(0.0 < self.goal_cone <= math.pi, "GuidanceConfig", "goal_cone", self.goal_cone,
+              "an angle in (0, pi] rad")
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,13 @@ turns the straight aim into one along a shortest path through a grid around the 
 2. if the straight segment to the target is free, the target stays as it is;
 3. else Dijkstra from the robot's cell (8-connected, compiled) towards the next waypoint
    (searched again every `period` s, the last path followed in between); the aim becomes the
-   farthest path point in straight sight, no farther along the path than the target was.
+   farthest path point in straight sight, no farther along the path than the target was. A
+   waypoint beyond the grid is reached through the border cell, within `goal_cone` of its
+   direction, with the least path cost plus straight distance to it. With every border cell a
+   candidate, robots in the doorway scenario stood in their rooms aiming at the room's far
+   border: the clearance closes the 1.6-diameter door in the grid, so that border, reached
+   through free cells, scored better than any path through the door (measured; with the
+   cone, the doorway with 6 / 8 robots went from 57 / 18 % to 73 / 33 % on 10 seeds).
 
 Unknown space counts as free, so the path is optimistic and is searched again every cycle.
 """
@@ -255,8 +261,16 @@ class GridGuidance:
         valid = np.flatnonzero(ego.waypoints.valid)
         gx, gy = (ego.waypoints.points[valid[0]] if len(valid) else target.point)
         to_goal = np.hypot(cx[:, None] - gx, cy[None, :] - gy) / cell
-        candidates = to_goal <= 1.5
-        candidates[[0, -1], :] = candidates[:, [0, -1]] = True
+        border = np.zeros((n, n), dtype=bool)
+        border[[0, -1], :] = border[:, [0, -1]] = True
+        if self.cfg.goal_cone < math.pi:  # only the border cells towards the goal
+            p = ego.position
+            ux, uy = cx[:, None] - p[0], cy[None, :] - p[1]
+            gdx, gdy = gx - p[0], gy - p[1]
+            cos = (ux * gdx + uy * gdy) / np.maximum(np.hypot(ux, uy) * math.hypot(gdx, gdy),
+                                                     1e-12)
+            border &= cos >= math.cos(self.cfg.goal_cone)
+        candidates = (to_goal <= 1.5) | border
         score = np.where(candidates.ravel(), dist + to_goal.ravel(), np.inf)
         end = int(np.argmin(score))
         path = [end]

@@ -56,6 +56,39 @@ def test_stamp_blocks_within_the_radius_and_segments_see_it() -> None:
     assert _segment_free(cost, origin, cell, np.array([-1.5, 1.5]), np.array([1.5, 1.5]))
 
 
+def test_the_search_leaves_a_room_by_its_door_not_by_the_far_border() -> None:
+    """A room whose only door the clearance closes in the grid, the goal beyond the grid on the
+    door's side: the path goes through the door. With every border cell a candidate the search
+    ended at the room's far border, nearer the goal as the crow flies than a path through
+    blocked cells (both rooms of the doorway jammed that way)."""
+    layout = standalone_layout()
+    cfg = GuidanceConfig()
+    goal = np.array([6.0, 0.0])  # beyond the 9 m grid
+    ego = decode(make_obs(layout, goal=tuple(goal)), layout)
+    half_door = ego.radius + 0.5 * cfg.clearance  # the robot fits, not with its clearance
+    step = 0.02  # returns along the walls, as the discs the guidance stamps
+    ys = np.concatenate((np.arange(-6.0, -half_door, step), np.arange(half_door, 6.0, step)))
+    xs = np.arange(-6.0, 1.0, step)
+    walls = np.vstack((np.column_stack((np.full(len(ys), 1.0), ys)),  # the door's wall
+                       np.column_stack((xs, np.full(len(xs), 2.0))),  # the room's sides
+                       np.column_stack((xs, np.full(len(xs), -2.0)))))
+    discs = np.column_stack((walls, np.zeros(len(walls))))
+    guide = GridGuidance(cfg, layout.ray_angles, layout.lidar_range)
+    n = guide.size
+    origin = ego.position - 0.5 * n * cfg.cell
+    cost = np.ones((n, n))
+    r_block = ego.radius + cfg.clearance
+    _stamp(cost, origin, cfg.cell, discs, r_block, r_block + cfg.margin, cfg.margin_cost)
+    path = guide.search(ego, Target(goal, False, ()), cost, origin)
+    assert path[-1][0] > 1.0  # out of the room
+    crossing = path[np.argmin(np.abs(path[:, 0] - 1.0))]
+    assert abs(crossing[1]) < half_door  # through the door
+    # every border cell a candidate: the room's far end
+    anywhere = GridGuidance(GuidanceConfig(goal_cone=math.pi), layout.ray_angles,
+                            layout.lidar_range)
+    assert anywhere.search(ego, Target(goal, False, ()), cost, origin)[-1][0] < -4.0
+
+
 def test_an_open_way_keeps_the_target() -> None:
     layout = standalone_layout()
     ego = decode(make_obs(layout, goal=(3.0, 0.0)), layout)
