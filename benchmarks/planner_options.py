@@ -16,6 +16,7 @@ plans that leave it between samples and the deepest excursion (mm).
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import time
 
@@ -46,6 +47,10 @@ VARIANTS: dict[str, dict] = {  # name -> PlannerConfig.replace(...) sections
     "no obstacle memory": {"perception": {"memory": 0.0}},
     "right-hand rule of before": {"deadlock": {"time": 1.0, "angle": 0.8,
                                                "waypoints_while_escaping": True}},
+    "static buffered cells (no sliding)": {"regions": {"slide": "none"}},
+    "sliding planes without right of way": {"regions": {"slide": "predicted"}},
+    "no guidance": {"guidance": {"mode": "none"}},
+    "guidance to any border cell": {"guidance": {"goal_cone": math.pi}},
 }
 FINE_STEP = 0.01
 
