@@ -76,11 +76,14 @@ def _stamp(cost: np.ndarray, origin: np.ndarray, cell: float, discs: np.ndarray,
 
 
 @njit(cache=True)
-def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray]:
+def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray,
+              extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Path costs from (si, sj) over the grid (step cost: mean cell cost x step length) and
-    each cell's predecessor (flat index; -1 none)."""
+    each cell's predecessor (flat index; -1 none), final for every cell whose path cost does
+    not exceed the least `dist + extra` (flat, inf off the candidates): the search stops
+    there, as no cell popped later can score lower, nor tie."""
     n = cost.shape[0]
+    best = np.inf
     dist = np.full(n * n, np.inf)
     pred = np.full(n * n, -1, dtype=np.int64)
     heap_d = np.empty(8 * n * n + 1)
@@ -109,6 +112,10 @@ def _dijkstra(cost: np.ndarray, si: int, sj: int, steps: np.ndarray
             k = c
         if d > dist[v]:
             continue
+        if d > best:
+            break
+        if d + extra[v] < best:
+            best = d + extra[v]
         vi, vj = v // n, v % n
         for s in range(steps.shape[0]):
             i, j = vi + steps[s, 0], vj + steps[s, 1]
@@ -201,7 +208,7 @@ def _compile() -> None:
     cost = np.ones((3, 3))
     origin = np.zeros(2)
     _stamp(cost, origin, 1.0, np.zeros((1, 3)), 0.5, 1.0, 1.0)
-    _dijkstra(cost, 1, 1, _STEPS)
+    _dijkstra(cost, 1, 1, _STEPS, np.zeros(9))
     _segment_free(cost, origin, 1.0, origin, np.ones(2), 0.0)
     _segment_free_of_discs(3, origin, 1.0, np.zeros((1, 3)), 0.5, origin, np.ones(2), 0.0)
 
@@ -255,7 +262,6 @@ class GridGuidance:
         The path's cell centres (world frame), the robot's cell first."""
         n, cell = self.size, self.cfg.cell
         si = sj = n // 2
-        dist, pred = _dijkstra(cost, si, sj, _STEPS)
         cx, cy = (origin[:, None] + (np.arange(n) + 0.5) * cell)
         # the target lies on the straight way to the next waypoint
         valid = np.flatnonzero(ego.waypoints.valid)
@@ -271,7 +277,9 @@ class GridGuidance:
                                                      1e-12)
             border &= cos >= math.cos(self.cfg.goal_cone)
         candidates = (to_goal <= 1.5) | border
-        score = np.where(candidates.ravel(), dist + to_goal.ravel(), np.inf)
+        extra = np.where(candidates.ravel(), to_goal.ravel(), np.inf)
+        dist, pred = _dijkstra(cost, si, sj, _STEPS, extra)
+        score = dist + extra
         end = int(np.argmin(score))
         path = [end]
         while path[-1] != si * n + sj and pred[path[-1]] >= 0:

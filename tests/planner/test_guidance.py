@@ -36,11 +36,35 @@ def wall_scan(layout, x: float, y_lo: float, y_hi: float) -> np.ndarray:
 
 def test_dijkstra_costs_straight_and_diagonal_steps() -> None:
     cost = np.ones((9, 9))
-    dist, pred = _dijkstra(cost, 4, 4, _STEPS)
+    dist, pred = _dijkstra(cost, 4, 4, _STEPS, np.full(81, np.inf))
     grid = dist.reshape(9, 9)
     assert grid[4, 4] == 0.0 and grid[4, 8] == 4.0
     np.testing.assert_allclose(grid[8, 8], 4 * math.sqrt(2))
     assert pred[4 * 9 + 5] == 4 * 9 + 4
+
+
+def test_dijkstra_stops_once_no_cell_can_score_lower() -> None:
+    """With candidate cells (finite `extra`), the cells whose cost exceeds the best score are
+    left unsettled, and the best candidate and its path are those of the full search."""
+    rng = np.random.default_rng(1)
+    unsettled = 0
+    for _ in range(50):
+        cost = rng.choice([1.0, 3.0, BLOCKED], size=(30, 30), p=[0.7, 0.25, 0.05])
+        extra = np.full(900, np.inf)
+        extra[rng.choice(900, 20, replace=False)] = rng.uniform(0.0, 20.0, 20)
+        full, full_pred = _dijkstra(cost, 15, 15, _STEPS, np.full(900, np.inf))
+        dist, pred = _dijkstra(cost, 15, 15, _STEPS, extra)
+        best = int(np.argmin(full + extra))
+        assert int(np.argmin(dist + extra)) == best
+        assert dist[best] == full[best]
+        v = best
+        while v != 15 * 30 + 15:
+            assert pred[v] == full_pred[v]
+            v = pred[v]
+        settled = full <= full[best] + extra[best]
+        np.testing.assert_array_equal(dist[settled], full[settled])
+        unsettled += int((dist != full).sum())
+    assert unsettled > 0  # the early stop saved work
 
 
 def test_stamp_blocks_within_the_radius_and_segments_see_it() -> None:
