@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-from mrenv.kernels import reward_table
+from mrenv.kernels import clip_unit, reward_table
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
@@ -188,7 +188,7 @@ def step_outcomes(act, index, count, time, target, dist_old, reached, new_robot,
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def clip_active(actions, active, out):  # pragma: no cover - compiled
-    """out (K, N, 2) = actions clipped to [-1, 1] (as np.maximum, then np.minimum) for the
+    """out (K, N, 2) = actions clipped to [-1, 1] (`mrenv.kernels.clip_unit`) for the
     `active` (K, N) robots, 0 for the others whatever they hold; returns -1, or the flat index
     k * N + i of the first active robot whose row is not finite (out is then partly written)."""
     n = active.shape[1]
@@ -202,9 +202,5 @@ def clip_active(actions, active, out):  # pragma: no cover - compiled
                 v = actions[k, i, c]
                 if not math.isfinite(v):
                     return k * n + i
-                if v < -1.0:
-                    v = -1.0
-                if v > 1.0:
-                    v = 1.0
-                out[k, i, c] = v
+                out[k, i, c] = clip_unit(v)
     return -1

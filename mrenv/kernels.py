@@ -186,19 +186,25 @@ def holonomic_accel(actions, vel, max_accel, max_speed, dt, out):  # pragma: no 
 
 
 @numba.njit(**_JIT)
+def clip_unit(v):  # pragma: no cover - compiled
+    """v clipped to [-1, 1] as np.maximum, then np.minimum clip a finite value."""
+    if v < -1.0:
+        v = -1.0
+    if v > 1.0:
+        v = 1.0
+    return v
+
+
+@numba.njit(**_JIT)
 def clip_actions(actions, rows, out):  # pragma: no cover - compiled
-    """out[rows[j]] = actions[j] clipped to [-1, 1] (as np.maximum, then np.minimum); returns
-    False at the first value that is not finite (out is then partly written)."""
+    """out[rows[j]] = actions[j] clipped to [-1, 1] (`clip_unit`); returns False at the first
+    value that is not finite (out is then partly written)."""
     for j in range(actions.shape[0]):
         for c in range(actions.shape[1]):
             v = actions[j, c]
             if not math.isfinite(v):
                 return False
-            if v < -1.0:
-                v = -1.0
-            if v > 1.0:
-                v = 1.0
-            out[rows[j], c] = v
+            out[rows[j], c] = clip_unit(v)
     return True
 
 

@@ -35,6 +35,7 @@ from planner.config import GuidanceConfig
 from planner.kernels import grid_discs
 from planner.observation import EgoObservation
 from planner.obstacles import scan_pose
+from planner.perception import scan_points
 from planner.targets import Target
 
 BLOCKED = 1e3  # cost of a cell within the robot's radius + clearance of a return
@@ -242,10 +243,7 @@ class GridGuidance:
         one per cell. The circles cover what the returns miss: a tree's flanks, seen at a
         grazing angle, return few rays."""
         hit = ego.lidar < self.lidar_range - 1e-6
-        scan_p, scan_heading = scan_pose(ego)
-        theta = scan_heading + self.ray_angles[hit]
-        r = ego.lidar[hit].astype(np.float64)
-        pts = scan_p + r[:, None] * np.column_stack((np.cos(theta), np.sin(theta)))
+        pts = scan_points(ego.lidar[hit], self.ray_angles[hit], *scan_pose(ego))
         peers = ego.peers
         size = len(circles) + len(pts) + len(self.discs)
         discs, stamps = np.empty((size, 3)), np.empty(size)

@@ -14,7 +14,7 @@ import numpy as np
 from planner.config import PerceptionConfig
 from planner.kernels import unseen
 from planner.observation import EgoObservation
-from planner.perception import is_return, scan_points, scan_to_circles
+from planner.perception import scan_circles
 
 _NO_POINTS = np.zeros((0, 2))
 
@@ -46,7 +46,7 @@ class CircleMemory:
         self._kept_time = np.zeros(0)
 
     def __call__(self, ego: EgoObservation, circles: np.ndarray,
-                 returns: np.ndarray | None = None) -> np.ndarray:
+                 returns: np.ndarray = _NO_POINTS) -> np.ndarray:
         """The scan's circles and the last cycle's circles seen within `memory` s that no
         current circle covers, no current return (`returns` (P, 2), world frame) lies in and
         no heard peer stands on, the nearest `max_circles` (only keeping near ones saved 30 us
@@ -57,8 +57,7 @@ class CircleMemory:
         keep = now - seen <= cfg.memory + 1e-9
         if keep.any():
             present = peers.present
-            unseen(old, circles, _NO_POINTS if returns is None else returns,
-                   peers.positions[present], peers.radii[present], keep)
+            unseen(old, circles, returns, peers.positions[present], peers.radii[present], keep)
         if keep.any():
             merged = np.vstack((circles, old[keep]))
             times = np.concatenate((np.full(len(circles), now), seen[keep]))
@@ -76,7 +75,7 @@ class NoMemory:
     """The scan's circles alone (`memory = 0`)."""
 
     def __call__(self, ego: EgoObservation, circles: np.ndarray,
-                 returns: np.ndarray | None = None) -> np.ndarray:
+                 returns: np.ndarray = _NO_POINTS) -> np.ndarray:
         return circles
 
     def reset(self) -> None:
@@ -102,20 +101,16 @@ class LidarObstacles:
         circles, returns = self._scan(ego)
         return self.memory(ego, circles, returns)
 
-    def _scan(self, ego: EgoObservation) -> tuple[np.ndarray, np.ndarray | None]:
-        """This scan's circles and, with a memory, its returns (world frame)."""
+    def _scan(self, ego: EgoObservation) -> tuple[np.ndarray, np.ndarray]:
+        """This scan's circles and its returns (world frame)."""
         cfg, peers = self.cfg, ego.peers
         scan_p, scan_heading = scan_pose(ego)
-        returns = None
-        if cfg.memory > 0.0:
-            hit = is_return(ego.lidar, self.lidar_range)
-            returns = scan_points(ego.lidar[hit], self.ray_angles[hit], scan_p, scan_heading)
-        centers, radii = scan_to_circles(
+        circles, clusters = scan_circles(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
             peer_positions=peers.positions[peers.present], peer_radii=peers.radii[peers.present],
             max_circles=cfg.max_circles, bridge=cfg.bridge_rays,
         )
-        circles = np.column_stack((centers, radii)) if len(radii) else np.zeros((0, 3))
-        return circles, returns
-
+        found = (np.column_stack((circles.center, circles.radius)) if len(circles)
+                 else np.zeros((0, 3)))
+        return found, clusters.points

@@ -1,7 +1,8 @@
 """Lidar scan -> obstacle circles (paper section IV, eq. 1).
 
-`scan_to_circles` is the composition of five stages, each a public function with a small frozen
-result; their loops are compiled (`planner.kernels`):
+`scan_circles` (and `scan_to_circles`, its centres and radii) is the composition of five
+stages, each a public function with a small frozen result; their loops are compiled
+(`planner.kernels`):
 
 1. `cluster_scan`. Points by eq. 1: ``x = x_ego + l cos(theta), y = y_ego + l sin(theta)``
    with ``theta`` the world angle of the ray (heading + ray angle). A range ``>= 0.999
@@ -36,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -51,6 +53,7 @@ __all__ = [
     "fit_circles",
     "is_return",
     "keep_nearest",
+    "scan_circles",
     "scan_points",
     "scan_to_circles",
 ]
@@ -286,7 +289,7 @@ def keep_nearest(circles: Circles, position: np.ndarray, max_circles: int) -> Ci
     return circles.take(np.argsort(gap, kind="stable")[: max(int(max_circles), 0)])
 
 
-def scan_to_circles(
+def scan_circles(
     ranges: np.ndarray,
     angles: np.ndarray,
     max_range: float,
@@ -304,8 +307,9 @@ def scan_to_circles(
     min_fit_points: int = 5,
     wrap: bool | None = None,
     bridge: int = 0,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Obstacle circles ``(centres (M, 2), radii (M,))`` from one scan, nearest first.
+) -> tuple[Circles, ScanClusters]:
+    """Obstacle circles from one scan, nearest first, and the scan's clusters (whose
+    ``points`` are every return, for a caller that needs them too).
 
     ``ranges``, ``angles`` ``(R,)``: ray lengths and angles relative to ``heading`` (ascending,
     as the lidar sweeps); ``position`` (2,) and ``heading`` the sensor pose. ``split_jump = inf``
@@ -316,8 +320,6 @@ def scan_to_circles(
     ``peer_positions`` (K, 2) / ``peer_radii`` (K,): known peers whose returns are dropped.
     """
     ranges, angles = _scan_arrays(ranges, angles)
-    if max_circles <= 0:
-        return np.zeros((0, 2)), np.zeros(0)
     if max_fit_radius is None:
         max_fit_radius = 0.5 * max_cluster_length if max_cluster_length > 0 else np.inf
     clusters = cluster_scan(ranges, angles, max_range, position, heading, split_jump, wrap,
@@ -325,5 +327,13 @@ def scan_to_circles(
     fits = fit_circles(clusters, max_fit_radius, fit_tol, min_fit_points)
     circles = cover_clusters(clusters, fits, max_cluster_length)
     circles = drop_peers(circles, clusters, peer_positions, peer_radii, peer_margin)
-    circles = keep_nearest(circles, clusters.origin, max_circles)
+    return keep_nearest(circles, clusters.origin, max_circles), clusters
+
+
+def scan_to_circles(ranges: np.ndarray, angles: np.ndarray, max_range: float,
+                    position: np.ndarray, heading: float, *args: Any,
+                    **kwargs: Any) -> tuple[np.ndarray, np.ndarray]:
+    """`scan_circles`' circles as ``(centres (M, 2), radii (M,))``, nearest first (the
+    same arguments)."""
+    circles, _ = scan_circles(ranges, angles, max_range, position, heading, *args, **kwargs)
     return circles.center, circles.radius

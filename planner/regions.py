@@ -165,7 +165,7 @@ class BufferedRegions(_Hyperplanes):
     def __init__(self, config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray,
                  max_peers: int, max_circles: int, slide: str = "none") -> None:
         super().__init__(config, basis, ts, max_peers, max_circles)
-        self.slide = slide
+        self._slides, self._priority = slide != "none", slide == "priority"
 
     def build(self, ego: EgoObservation, circles: np.ndarray,
               prev: np.ndarray | None) -> Regions:
@@ -173,7 +173,7 @@ class BufferedRegions(_Hyperplanes):
         A, b = self._polytopes(ego, ego.position[None, :], pred, circles, prev)
         S = len(self.ts)
         static = Regions(np.repeat(A, S, axis=0), np.repeat(b, S, axis=0))
-        if self.slide != "none" and ego.peers.count:
+        if self._slides and ego.peers.count:
             slid = self._slide(ego, pred[:, 0], static)
             if slid is not None:
                 return slid
@@ -201,10 +201,9 @@ class BufferedRegions(_Hyperplanes):
         peers = ego.peers
         r_sum = peers.radii + ego.radius + self.cfg.safety_margin
         A, b = static.A.copy(), static.b.copy()
-        slid = slide_planes(np.asarray(ego.position, np.float64),
-                            np.asarray(ego.velocity, np.float64), np.ascontiguousarray(now),
-                            peers.velocities, r_sum, peers.ages, peers.present, self.ts,
-                            self.SLIDE_RAMP, self.SLIDE_MAX_AGE, self.slide == "priority", A, b)
+        slid = slide_planes(ego.position, ego.velocity, now, peers.velocities, r_sum, peers.ages,
+                            peers.present, self.ts, self.SLIDE_RAMP, self.SLIDE_MAX_AGE,
+                            self._priority, A, b)
         return Regions(A, b, static) if slid else None
 
 
