@@ -188,16 +188,27 @@ class PerceptionConfig:
     `max_circles` kept. `memory` > 0 keeps circles of the scans of the last `memory` s that
     the current scan no longer shows (a wall seen edge-on from a doorway returns no ray).
     `bridge_rays`: a cluster goes on across up to that many no-returns between two returns
-    within `split_jump` (rays a lidar dropped from a wall; 0: the paper's runs)."""
+    within `split_jump` (rays a lidar dropped from a wall; 0: the paper's runs).
+    `lost_peers` (ours, `planner.lost_peers`): a peer that stops being heard is followed by
+    lidar and still planned against as a peer, its velocity from the centres of the last
+    `lost_peer_window` s, until it is heard again or `lost_peer_coast` s pass without a
+    cluster to continue it."""
 
     max_circles: int = 12
     split_jump: float = 0.3
     max_cluster_length: float = 0.6
     memory: float = 0.3
     bridge_rays: int = 2
+    lost_peers: bool = True
+    lost_peer_window: float = 0.3
+    lost_peer_coast: float = 0.5
 
     def __post_init__(self) -> None:
-        _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory"))
+        _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory",
+                                           "lost_peer_coast"),
+                       positive=("lost_peer_window",))
+        check(isinstance(self.lost_peers, bool), "PerceptionConfig", "lost_peers",
+              self.lost_peers, "True or False")
         for name in ("max_circles", "bridge_rays"):
             value = getattr(self, name)
             check(isinstance(value, int) and not isinstance(value, bool) and value >= 0,
@@ -348,7 +359,7 @@ _PAPER: dict[str, dict[str, Any]] = {
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
                 "obstacle_normals": "position", "overlap_margin": 1e-3},
     "perception": {"split_jump": 1e9, "max_cluster_length": 0.0, "memory": 0.0,
-                   "bridge_rays": 0},
+                   "bridge_rays": 0, "lost_peers": False},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
     "deadlock": {"rule": "none"},

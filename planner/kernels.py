@@ -459,3 +459,65 @@ def obstacle_terms(R0, R1, prev, centers, radii, scale, k_p, threshold, speed_fl
                 H[i, m + j] += hxy * rr
                 H[m + i, j] += hxy * rr
                 H[m + i, m + j] += hyy * rr
+
+
+@numba.njit(nt.void(R2, RI1, RI1, R1, f8, i8, W2, W1), **_JIT)
+def disc_centres(P, first, stop, origin, radius, steps, center, rms):  # pragma: no cover
+    """Per cluster P[first[k]:stop[k]], the centre of a disc of `radius` whose near side
+    returned those points, seen from `origin`, into `center` (K, 2), and the rms of
+    |p - c| - radius into `rms` (`lost_peers.body_centre`): the points' mean pushed away from
+    the sensor by the mean depth of a disc's front over their lateral half-width h, then (from
+    two points on) `steps` Gauss-Newton steps on |p_i - c| = radius, kept while they stay
+    behind the mean and within `radius` of the start."""
+    for k in range(first.shape[0]):
+        i0, i1 = first[k], stop[k]
+        n = i1 - i0
+        mx, my = 0.0, 0.0
+        for i in range(i0, i1):
+            mx += P[i, 0]
+            my += P[i, 1]
+        mx, my = mx / n, my / n
+        ux, uy = mx - origin[0], my - origin[1]
+        dist = math.hypot(ux, uy)
+        if dist <= TINY:
+            center[k, 0], center[k, 1] = mx, my
+        else:
+            ux, uy = ux / dist, uy / dist
+            h = min(0.5 * math.hypot(P[i1 - 1, 0] - P[i0, 0], P[i1 - 1, 1] - P[i0, 1]), radius)
+            if h <= TINY:
+                push = radius
+            else:
+                push = (0.5 * math.sqrt(max(radius * radius - h * h, 0.0))
+                        + radius * radius * math.asin(h / radius) / (2.0 * h))
+            sx, sy = mx + ux * push, my + uy * push
+            cx, cy = sx, sy
+            ok = n >= 2
+            for _ in range(steps if ok else 0):
+                a11, a12, a22, g1, g2 = 0.0, 0.0, 0.0, 0.0, 0.0
+                for i in range(i0, i1):
+                    dx, dy = cx - P[i, 0], cy - P[i, 1]
+                    d = math.hypot(dx, dy)
+                    if d <= TINY:
+                        ok = False
+                        break
+                    jx, jy, e = dx / d, dy / d, radius - d
+                    a11 += jx * jx
+                    a12 += jx * jy
+                    a22 += jy * jy
+                    g1 += jx * e
+                    g2 += jy * e
+                det = a11 * a22 - a12 * a12
+                if not ok or det <= 1e-12:
+                    ok = False
+                    break
+                cx += (a22 * g1 - a12 * g2) / det
+                cy += (a11 * g2 - a12 * g1) / det
+            if not (ok and (cx - mx) * ux + (cy - my) * uy > 0.0
+                    and math.hypot(cx - sx, cy - sy) <= radius):
+                cx, cy = sx, sy
+            center[k, 0], center[k, 1] = cx, cy
+        sq = 0.0
+        for i in range(i0, i1):
+            e = math.hypot(P[i, 0] - center[k, 0], P[i, 1] - center[k, 1]) - radius
+            sq += e * e
+        rms[k] = math.sqrt(sq / n)

@@ -1,4 +1,5 @@
-"""Stage 2: the lidar scan as obstacle circles (section IV, eq. 1), placed from the scan's pose.
+"""Stage 2: the lidar scan as obstacle circles (section IV, eq. 1), placed from the scan's pose,
+and the peers no longer heard, followed in it, as peers (`planner.lost_peers`).
 
 A scan older than this cycle (the lidar slower than the planner, which the paper names as a cause
 of collisions) was taken from where the robot was `lidar_age` ago: the ranges are placed from
@@ -13,6 +14,7 @@ import numpy as np
 
 from planner.config import PerceptionConfig
 from planner.kernels import unseen
+from planner.lost_peers import make_lost_peers
 from planner.observation import EgoObservation
 from planner.perception import scan_circles
 
@@ -83,26 +85,25 @@ class NoMemory:
 
 
 class LidarObstacles:
-    """Lidar -> obstacle circles (M, 3) of (x, y, r), heard peers removed."""
+    """Lidar -> obstacle circles (M, 3) of (x, y, r), heard peers removed, and the peers no
+    longer heard added back to the ego's peers (`planner.lost_peers`)."""
 
     def __init__(self, config: PerceptionConfig, ray_angles: Sequence[float],
                  lidar_range: float) -> None:
         self.cfg = config
         self.ray_angles = np.asarray(ray_angles)
         self.lidar_range = float(lidar_range)
-        # a component, not a bound method kept on self: that would be a reference cycle
+        # components, not bound methods kept on self: those would be reference cycles
         self.memory: CircleMemory | NoMemory = (CircleMemory(config) if config.memory > 0.0
                                                 else NoMemory())
+        self.lost_peers = make_lost_peers(config)
 
     def reset(self) -> None:
         self.memory.reset()
+        self.lost_peers.reset()
 
-    def __call__(self, ego: EgoObservation) -> np.ndarray:
-        circles, returns = self._scan(ego)
-        return self.memory(ego, circles, returns)
-
-    def _scan(self, ego: EgoObservation) -> tuple[np.ndarray, np.ndarray]:
-        """This scan's circles and its returns (world frame)."""
+    def __call__(self, ego: EgoObservation) -> tuple[EgoObservation, np.ndarray]:
+        """`ego` with its lost peers among its peers, and the obstacle circles."""
         cfg, peers = self.cfg, ego.peers
         scan_p, scan_heading = scan_pose(ego)
         circles, clusters = scan_circles(
@@ -111,6 +112,7 @@ class LidarObstacles:
             peer_positions=peers.positions[peers.present], peer_radii=peers.radii[peers.present],
             max_circles=cfg.max_circles, bridge=cfg.bridge_rays,
         )
+        ego, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
         found = (np.column_stack((circles.center, circles.radius)) if len(circles)
                  else np.zeros((0, 3)))
-        return found, clusters.points
+        return ego, self.memory(ego, found, clusters.points)

@@ -3,7 +3,8 @@
 One `act` = one planning cycle (25 Hz by default), a pipeline of stages, each a module:
 
 1. decode the observation by field names (`planner.observation`);
-2. the lidar scan as obstacle circles, from the pose at scan time (`planner.obstacles`, section IV);
+2. the lidar scan as obstacle circles, from the pose at scan time (`planner.obstacles`, section IV),
+   and the peers no longer heard, followed in it, as peers (`planner.lost_peers`);
 3. the aim: target waypoint, then the deadlock rule (`planner.targets`);
 4. safe regions: peers forward-simulated (eq. 2), sizes inflated (section V-B), one polytope per
    sample time from separating hyperplanes (section V-C) (`planner.regions`);
@@ -176,7 +177,7 @@ class QPPlanner:
         last = self.last_accepted
         # the last accepted plan re-expressed from now: warm start, linearisation, fallback
         prev = self.basis.shift(last[1], ego.time - last[0]) if last is not None else None
-        circles = self.obstacles(ego)
+        ego, circles = self.obstacles(ego)  # ego's peers now include its lost peers
         target = self.deadlock.aim(ego, self.guidance(ego, self.target(ego), circles), circles)
         regions = self.regions.build(ego, circles, prev)
         qp = self.builder.build(ego, target, circles, regions, prev, last)

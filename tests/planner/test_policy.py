@@ -428,7 +428,8 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("trajectory", "initial_acceleration"), ("solver", "backend"),
                     ("solver", "row_selection"), ("waypoints", "target"),
                     ("regions", "obstacle_normals"), ("regions", "overlap_margin"),
-                    ("perception", "memory"), ("perception", "bridge_rays"), ("guidance", "mode")}
+                    ("perception", "memory"), ("perception", "bridge_rays"),
+                    ("perception", "lost_peers"), ("guidance", "mode")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory
@@ -621,7 +622,8 @@ def test_obstacle_memory_keeps_what_the_scan_no_longer_shows() -> None:
     assert obstacles.cfg.memory == 0.3
 
     def circles(time, lidar=None, peers=()):
-        return obstacles(decode(make_obs(layout, time=time, lidar=lidar, peers=peers), layout))
+        return obstacles(decode(make_obs(layout, time=time, lidar=lidar, peers=peers),
+                                layout))[1]
 
     first = circles(0.0, seen)
     assert len(first) >= 1 and np.all(np.hypot(*(first[:, :2] - [1.0, 0.0]).T) < 0.3)
@@ -639,20 +641,22 @@ def test_obstacle_memory_drops_a_circle_the_scan_sees_again() -> None:
     angles = np.asarray(layout.ray_angles)
     obstacles = QPPlanner("robot_0", layout, PlannerConfig()).obstacles
     wall = ray_circle_ranges(angles, np.zeros(2), np.array([1.2, 0.0]), 0.5)  # a broad arc
-    first = obstacles(decode(make_obs(layout, time=0.0, lidar=wall), layout))
+    first = obstacles(decode(make_obs(layout, time=0.0, lidar=wall), layout))[1]
     assert len(first) >= 2
     # the next scan drops every other return: other pieces, each remembered one has a return
     dropped = wall.copy()
     hits = np.flatnonzero(wall < RANGE)
     dropped[hits[1::2]] = RANGE
-    again = obstacles(decode(make_obs(layout, time=0.04, lidar=dropped), layout))
-    current = obstacles._scan(decode(make_obs(layout, time=0.04, lidar=dropped), layout))[0]
+    again = obstacles(decode(make_obs(layout, time=0.04, lidar=dropped), layout))[1]
+    scan_only = QPPlanner("robot_0", layout, PlannerConfig().replace(
+        perception={"memory": 0.0})).obstacles
+    current = scan_only(decode(make_obs(layout, time=0.04, lidar=dropped), layout))[1]
     np.testing.assert_allclose(again, current[np.argsort(np.hypot(*current[:, :2].T)
                                                          - current[:, 2], kind="stable")])
     # a scan with no return from the wall keeps what was remembered
     obstacles.reset()
     obstacles(decode(make_obs(layout, time=0.0, lidar=wall), layout))
-    kept = obstacles(decode(make_obs(layout, time=0.04), layout))
+    kept = obstacles(decode(make_obs(layout, time=0.04), layout))[1]
     assert len(kept) == len(first)
 
 
