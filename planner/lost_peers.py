@@ -42,7 +42,8 @@ from planner.perception import Circles, ScanClusters, drop_peers
 __all__ = ["LostPeerTracker", "NoLostPeers", "body_centre", "make_lost_peers"]
 
 GATE = 0.3  # m: a cluster's centre this near a track's prediction continues it
-HEARD_GAP = 0.3  # m beyond the radii: a heard peer this near a track is that robot, heard again
+HEARD_OVERLAP = 0.5  # a heard peer within this share of the radii's sum of a track is that
+#                     robot, heard again (two robots are never nearer than the sum)
 GAUSS_NEWTON_STEPS = 4
 _MIN_SPAN = 0.08  # s of centres before the velocity is the lidar's, not the last message's
 MAX_TRACKS = 16
@@ -152,7 +153,7 @@ class LostPeerTracker:
         heard = peers.positions[have] + peers.velocities[have] * peers.ages[have, None]
         heard_r = peers.radii[have]
         t, cfg = ego.time, self.cfg
-        self._note_lost(t, heard)
+        self._note_lost(t, heard, heard_r)
         self._heard = (t, heard, peers.velocities[have].copy(), heard_r.copy())
         new_scan = scan_time > self._last_scan + 1e-9  # the lidar may be slower
         self._last_scan = max(self._last_scan, scan_time)
@@ -163,7 +164,8 @@ class LostPeerTracker:
                         if (tr.confirmed or tr.from_lidar)
                         and t - tr.seen <= cfg.lost_peer_coast + 1e-9
                         and not (len(heard) and (np.hypot(*(heard - tr.position(t)).T)
-                                                 < heard_r + tr.radius + HEARD_GAP).any())]
+                                                 < HEARD_OVERLAP * (heard_r + tr.radius))
+                                     .any())]
         free = np.flatnonzero(~have)
         tracks = [tr for tr in self._tracks if tr.confirmed]
         self.num_tracked = n = min(len(free), len(tracks))
@@ -183,7 +185,7 @@ class LostPeerTracker:
         circles = drop_peers(circles, clusters, at_scan, np.array([tr.radius for tr in tracks]))
         return ego, circles
 
-    def _note_lost(self, t: float, heard: np.ndarray) -> None:
+    def _note_lost(self, t: float, heard: np.ndarray, heard_r: np.ndarray) -> None:
         """A track for each peer heard last cycle with no heard peer near it now."""
         if self._heard is None:
             return
@@ -191,9 +193,10 @@ class LostPeerTracker:
         if not len(before):
             return
         now = before + vel * (t - t0)
-        if len(heard):  # still heard: a heard peer near it (the slots hold no robot ids)
+        if len(heard):  # still heard: a heard peer where it is (the slots hold no robot ids)
             d = np.hypot(now[:, None, 0] - heard[None, :, 0], now[:, None, 1] - heard[None, :, 1])
-            lost = np.flatnonzero(~(d < GATE + radii[:, None]).any(axis=1))
+            lost = np.flatnonzero(~(d < HEARD_OVERLAP * (radii[:, None] + heard_r[None, :]))
+                                  .any(axis=1))
         else:
             lost = np.arange(len(now))
         for i in lost:
