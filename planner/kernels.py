@@ -461,11 +461,12 @@ def obstacle_terms(R0, R1, prev, centers, radii, scale, k_p, threshold, speed_fl
                 H[m + i, m + j] += hyy * rr
 
 
-@numba.njit(nt.void(R2, RI1, RI1, R1, f8, i8, W2, W1), **_JIT)
-def disc_centres(P, first, stop, origin, radius, steps, center, rms):  # pragma: no cover
+@numba.njit(nt.void(R2, RI1, RI1, R1, f8, i8, W2, W1, W1), **_JIT)
+def disc_centres(P, first, stop, origin, radius, steps, center, rms, chord):  # pragma: no cover
     """Per cluster P[first[k]:stop[k]], the centre of a disc of `radius` whose near side
-    returned those points, seen from `origin`, into `center` (K, 2), and the rms of
-    |p - c| - radius into `rms` (`lost_peers.body_centre`): the points' mean pushed away from
+    returned those points, seen from `origin`, into `center` (K, 2), the rms of |p - c| -
+    radius into `rms` and the distance between its end points into `chord`
+    (`lost_peers.body_centre`): the points' mean pushed away from
     the sensor by the mean depth of a disc's front over their lateral half-width h, then (from
     two points on) `steps` Gauss-Newton steps on |p_i - c| = radius, kept while they stay
     behind the mean and within `radius` of the start."""
@@ -479,11 +480,12 @@ def disc_centres(P, first, stop, origin, radius, steps, center, rms):  # pragma:
         mx, my = mx / n, my / n
         ux, uy = mx - origin[0], my - origin[1]
         dist = math.hypot(ux, uy)
+        chord[k] = math.hypot(P[i1 - 1, 0] - P[i0, 0], P[i1 - 1, 1] - P[i0, 1])
         if dist <= TINY:
             center[k, 0], center[k, 1] = mx, my
         else:
             ux, uy = ux / dist, uy / dist
-            h = min(0.5 * math.hypot(P[i1 - 1, 0] - P[i0, 0], P[i1 - 1, 1] - P[i0, 1]), radius)
+            h = min(0.5 * chord[k], radius)
             if h <= TINY:
                 push = radius
             else:

@@ -65,10 +65,10 @@ def body_centre(points: np.ndarray, origin: np.ndarray, radius: float) -> np.nda
     h^2) + r^2 asin(h / r) / (2 h) (r for one point, pi r / 4 for a half disc); then, from two
     points on, Gauss-Newton steps on |p_i - c| = r (exact for a disc: two returns on one side
     of it had put the mean 6 cm off to that side), kept while they stay behind the points."""
-    centre, rms = np.empty((1, 2)), np.empty(1)
+    centre, rms, chord = np.empty((1, 2)), np.empty(1), np.empty(1)
     disc_centres(np.asarray(points, dtype=np.float64), _ZERO, np.array([len(points)]),
                  np.asarray(origin, dtype=np.float64), float(radius), GAUSS_NEWTON_STEPS,
-                 centre, rms)
+                 centre, rms, chord)
     return centre[0]
 
 
@@ -76,7 +76,7 @@ class _Track:
     """One lost peer: its centres (time, x, y) within the window."""
 
     __slots__ = ("times", "centres", "radius", "velocity", "seen", "confirmed", "from_lidar",
-                 "discs")
+                 "discs", "static")
 
     def __init__(self, t: float, centre: np.ndarray, velocity: np.ndarray, radius: float,
                  from_lidar: bool = False) -> None:
@@ -88,6 +88,7 @@ class _Track:
         self.confirmed = False  # a peer: a cluster continued it, or (lidar) it moved
         self.from_lidar = from_lidar  # started by a disc that was never heard
         self.discs = [from_lidar]  # whether each centre came from a cluster that is a disc
+        self.static = False  # a lidar track judged not moving: dropped
 
     def position(self, t: float) -> np.ndarray:
         return self.centres[-1] + self.velocity * (t - self.times[-1])
@@ -112,10 +113,12 @@ class _Track:
         speed = math.hypot(*self.velocity)
         if self.confirmed:  # a never-heard disc that stopped is an obstacle again
             self.confirmed = speed >= LIDAR_STOP
-        elif (sum(self.discs) >= LIDAR_FITS and span >= _LIDAR_SPAN
-              and speed >= LIDAR_SPEED):
+            self.static = not self.confirmed
+        elif sum(self.discs) >= LIDAR_FITS and span >= _LIDAR_SPAN:
             jitter = cs - mean - ts[:, None] * self.velocity
-            self.confirmed = bool(math.sqrt((jitter ** 2).sum(axis=1).mean()) <= JITTER)
+            self.confirmed = bool(speed >= LIDAR_SPEED and math.sqrt(
+                (jitter ** 2).sum(axis=1).mean()) <= JITTER)
+            self.static = not self.confirmed
 
 
 class NoLostPeers:
@@ -140,8 +143,9 @@ class LostPeerTracker:
 
     def reset(self) -> None:
         self._tracks: list[_Track] = []
-        self._heard: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._heard: tuple[float, PeerStates] | None = None  # the last cycle's peers
         self._last_scan = -math.inf
+        self._discs: tuple[float, np.ndarray] = (-math.inf, np.zeros((0, 2)))  # last scan's
         self.num_tracked = 0  # tracks added as peers in the last call
 
     def __call__(self, ego: EgoObservation, circles: Circles, clusters: ScanClusters,
@@ -150,18 +154,22 @@ class LostPeerTracker:
         already dropped) without theirs."""
         peers = ego.peers
         have = peers.present
-        heard = peers.positions[have] + peers.velocities[have] * peers.ages[have, None]
-        heard_r = peers.radii[have]
         t, cfg = ego.time, self.cfg
-        self._note_lost(t, heard, heard_r)
-        self._heard = (t, heard, peers.velocities[have].copy(), heard_r.copy())
+        last, self._heard = self._heard, (t, peers)
+        count = peers.count
+        if last is not None and count < last[1].count:  # a peer gone (or more left the slots)
+            self._note_lost(t, *_heard_now(peers), *last)
         new_scan = scan_time > self._last_scan + 1e-9  # the lidar may be slower
         self._last_scan = max(self._last_scan, scan_time)
         if len(circles) and (new_scan or self._tracks):
             self._follow(circles, clusters, scan_time, new_scan, ego.radius)
+        if not self._tracks:
+            self.num_tracked = 0
+            return ego, circles
+        heard, heard_r = _heard_now(peers)
         # a lost peer no cluster continued at once left the episode (its body left the physics)
         self._tracks = [tr for tr in self._tracks
-                        if (tr.confirmed or tr.from_lidar)
+                        if (tr.confirmed or (tr.from_lidar and not tr.static))
                         and t - tr.seen <= cfg.lost_peer_coast + 1e-9
                         and not (len(heard) and (np.hypot(*(heard - tr.position(t)).T)
                                                  < HEARD_OVERLAP * (heard_r + tr.radius))
@@ -185,14 +193,12 @@ class LostPeerTracker:
         circles = drop_peers(circles, clusters, at_scan, np.array([tr.radius for tr in tracks]))
         return ego, circles
 
-    def _note_lost(self, t: float, heard: np.ndarray, heard_r: np.ndarray) -> None:
-        """A track for each peer heard last cycle with no heard peer near it now."""
-        if self._heard is None:
-            return
-        t0, before, vel, radii = self._heard
-        if not len(before):
-            return
-        now = before + vel * (t - t0)
+    def _note_lost(self, t: float, heard: np.ndarray, heard_r: np.ndarray, t0: float,
+                   before: PeerStates) -> None:
+        """A track for each peer heard at `t0` (`before`) with no heard peer where it is now."""
+        then, radii = _heard_now(before)
+        vel = before.velocities[before.present]
+        now = then + vel * (t - t0)
         if len(heard):  # still heard: a heard peer where it is (the slots hold no robot ids)
             d = np.hypot(now[:, None, 0] - heard[None, :, 0], now[:, None, 1] - heard[None, :, 1])
             lost = np.flatnonzero(~(d < HEARD_OVERLAP * (radii[:, None] + heard_r[None, :]))
@@ -221,9 +227,9 @@ class LostPeerTracker:
         the ego's `radius` (the team's robots' size; `DISC_POINTS` returns within `DISC_TOL`)."""
         ks = np.unique(circles.cluster)
         first, stop, P = clusters.first[ks], clusters.stop[ks], clusters.points
-        chord = np.hypot(*(P[stop - 1] - P[first]).T)
-        centres, rms = np.empty((len(ks), 2)), np.empty(len(ks))
-        disc_centres(P, first, stop, clusters.origin, radius, GAUSS_NEWTON_STEPS, centres, rms)
+        centres, rms, chord = np.empty((len(ks), 2)), np.empty(len(ks)), np.empty(len(ks))
+        disc_centres(P, first, stop, clusters.origin, radius, GAUSS_NEWTON_STEPS, centres, rms,
+                     chord)
         pairs = []
         if self._tracks:
             pred = np.array([tr.position(t) for tr in self._tracks])
@@ -259,10 +265,33 @@ class LostPeerTracker:
                 tr.add(t, c, self.cfg.lost_peer_window, bool(disc[j]))
         if not new_scan:
             return
-        for j in np.flatnonzero(disc):
-            if j not in used_k and len(self._tracks) < MAX_TRACKS:
-                self._tracks.append(_Track(t, centres[j].copy(), np.zeros(2), radius,
-                                           from_lidar=True))
+        # a lidar track for each disc that moved since the last scan (a pillar's exact centre
+        # does not, so static discs cost no track)
+        t_last, last = self._discs
+        fresh = np.flatnonzero(disc)
+        self._discs = (t, centres[fresh])
+        if used_k:
+            fresh = np.array([j for j in fresh if j not in used_k], dtype=np.int64)
+        if not (len(fresh) and len(last)):
+            return
+        step = np.hypot(centres[fresh, None, 0] - last[None, :, 0],
+                        centres[fresh, None, 1] - last[None, :, 1])
+        k = step.argmin(axis=1)
+        step = step[np.arange(len(fresh)), k]
+        for j, kk in zip(fresh[(step >= 0.5 * LIDAR_SPEED * (t - t_last)) & (step <= GATE)],
+                         k[(step >= 0.5 * LIDAR_SPEED * (t - t_last)) & (step <= GATE)]):
+            if len(self._tracks) >= MAX_TRACKS:
+                break
+            tr = _Track(t_last, last[kk].copy(), np.zeros(2), radius, from_lidar=True)
+            tr.add(t, centres[j].copy(), self.cfg.lost_peer_window, True)
+            self._tracks.append(tr)
+
+
+def _heard_now(peers: PeerStates) -> tuple[np.ndarray, np.ndarray]:
+    """The heard peers' positions brought to now (by their message age) and radii."""
+    have = peers.present
+    return peers.positions[have] + peers.velocities[have] * peers.ages[have, None], \
+        peers.radii[have]
 
 
 def make_lost_peers(config: PerceptionConfig) -> LostPeerTracker | NoLostPeers:
