@@ -208,6 +208,10 @@ class _Checker:
         return QPResult(x, status, iters, time.perf_counter() - t0, primal, dual, obj, z, y)
 
 
+PRIOR_SEC_PER_ITER = 1e-4  # s per proxsuite inner iteration before one is measured (above the
+#                          40-70 us measured on the planner's QPs, so a first cap errs short)
+
+
 def _fail(status: QPStatus, t0: float, iterations: int = 0) -> QPResult:
     inf = float("inf")
     return QPResult(None, status, iterations, time.perf_counter() - t0, inf, inf, inf)
@@ -299,7 +303,9 @@ class ProxsuiteBackend:
             out.PROXQP_SOLVED_CLOSEST_PRIMAL_FEASIBLE: QPStatus.INFEASIBLE,
             out.PROXQP_DUAL_INFEASIBLE: QPStatus.UNBOUNDED,
         }
-        self.sec_per_iter = 0.0  # measured (see `_timed_attempt`); 0 until measured
+        # measured (see `_timed_attempt`); until then a prior: uncapped, a robot's first solve
+        # once ran 680 iterations in 46 ms against a 20 ms budget (68 us each, 16 robots)
+        self.sec_per_iter = PRIOR_SEC_PER_ITER
         self._last_solve_s = 0.0  # proxsuite's solve time of the last attempt
         self._caps = (self._settings["max_iter"], self._settings["max_iter_in"])
         self._qp = self._new_qp()
@@ -377,7 +383,7 @@ class ProxsuiteBackend:
         t0 = time.perf_counter()
         outer, inner = self._settings["max_iter"], self._settings["max_iter_in"]
         capped = False
-        if math.isfinite(time_limit) and self.sec_per_iter > 0.0:
+        if math.isfinite(time_limit):
             cap = int(time_limit / self.sec_per_iter)
             if cap < 1:
                 return _fail(QPStatus.TIME_LIMIT, t0)

@@ -13,7 +13,7 @@ import pytest
 from mrenv.errors import ConfigError
 from planner import PlannerConfig, QPPlanner
 from planner.deadline import Deadline
-from planner.qp import DaqpBackend, ProxsuiteBackend, QPStatus
+from planner.qp import PRIOR_SEC_PER_ITER, DaqpBackend, ProxsuiteBackend, QPStatus
 from tests.planner.test_mpc import burger_obs
 from tests.planner.test_policy import make_obs, standalone_layout
 
@@ -68,6 +68,16 @@ def test_proxsuite_caps_its_iterations_by_the_time_per_iteration() -> None:
     backend.sec_per_iter = 1e-9
     assert backend.solve(H, g, C, l, u).status is QPStatus.SOLVED  # no limit: full caps
     assert (backend.settings.max_iter, backend.settings.max_iter_in) == (30, 30)
+
+
+def test_proxsuite_caps_its_first_solve_before_it_has_measured_an_iteration() -> None:
+    """A fresh backend has measured nothing: the prior time per iteration caps its first solve
+    (uncapped, a robot's first solve once ran 46 ms against a 20 ms budget)."""
+    H, g, C, l, u = slow_qp(n=12, m=300)
+    assert ProxsuiteBackend(len(g), len(l)).solve(H, g, C, l, u).iterations > 15
+    fresh = ProxsuiteBackend(len(g), len(l))
+    res = fresh.solve(H, g, C, l, u, time_limit=10 * PRIOR_SEC_PER_ITER)
+    assert res.iterations <= 10 and res.status is QPStatus.TIME_LIMIT
 
 
 @pytest.mark.parametrize("backend", ["daqp", "proxsuite"])
