@@ -51,7 +51,6 @@ __all__ = [
     "cover_clusters",
     "drop_peers",
     "fit_circles",
-    "is_full_circle",
     "is_return",
     "keep_nearest",
     "scan_circles",
@@ -85,7 +84,7 @@ def _mean_step(angles: np.ndarray) -> float:
     return float(angles[-1] - angles[0]) / (n - 1) if n > 1 else 0.0
 
 
-def is_full_circle(angles: np.ndarray) -> bool:
+def _is_full_circle(angles: np.ndarray) -> bool:
     """Whether the rays cover 360 degrees (the last ray is a neighbour of the first)."""
     if angles.shape[0] < 3:
         return False
@@ -167,7 +166,7 @@ def cluster_scan(
         ranges, angles = ranges[rays], angles[rays]
     hit = is_return(ranges, max_range)
     points = scan_points(ranges, angles, position, heading)
-    full = is_full_circle(angles) if wrap is None else bool(wrap)
+    full = _is_full_circle(angles) if wrap is None else bool(wrap)
     R = ranges.size
     idx, cont, starts, label, first, stop = (np.empty(R, dtype=np.int64), np.empty(R, dtype=bool),
                                              np.empty(R, dtype=bool),
