@@ -132,22 +132,17 @@ class WaypointConfig:
     and an early one holds its schedule). Measured: a 2 s lead bought slack at the crowded
     intersection but broke the doorway's one-at-a-time schedule (4 % against 67 % success).
     Waypoints timed inside the horizon are pinned as equalities (eq. 19, `mode='equality'`) or
-    pulled toward with weight `q_waypoint` (`mode='soft'`); with soft ones, a next waypoint the
-    previous plan passes by more than `pass_distance` is pulled at that plan's closest approach,
-    `pass_weight` times as hard (0: off; `problem.SoftWaypoints`)."""
+    pulled toward with weight `q_waypoint` (`mode='soft'`)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0
     target: WaypointTarget = "timed_path"
     catch_up: float = 0.8
     lead: float = 0.5
-    pass_weight: float = 4.0
-    pass_distance: float = 0.2
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, positive=("catch_up",),
-                       non_negative=("q_waypoint", "pass_weight", "pass_distance"))
+        _check_numbers(self, positive=("catch_up",), non_negative=("q_waypoint",))
         check_non_negative("WaypointConfig", "lead", self.lead, finite=False)
         check(self.catch_up <= 1.0, "WaypointConfig", "catch_up", self.catch_up,
               "a fraction of the top speed in (0, 1]")

@@ -59,8 +59,7 @@ class WaypointTerm(Protocol):
 
     num_rows: int
 
-    def cost_terms(self, target: Target, position: np.ndarray,
-                   prev: np.ndarray | None) -> list[CostTerm]: ...
+    def cost_terms(self, target: Target) -> list[CostTerm]: ...
 
     def blocks(self, waypoints: Waypoints) -> list[K.ConstraintBlock]: ...
 
@@ -73,8 +72,7 @@ class EqualityWaypoints:
         self.basis, self.horizon, self.k = basis, horizon, num_waypoints
         self.num_rows = 2 * num_waypoints
 
-    def cost_terms(self, target: Target, position: np.ndarray,
-                   prev: np.ndarray | None) -> list[CostTerm]:
+    def cost_terms(self, target: Target) -> list[CostTerm]:
         return []
 
     def blocks(self, waypoints: Waypoints) -> list[K.ConstraintBlock]:
@@ -91,49 +89,19 @@ class EqualityWaypoints:
 
 
 class SoftWaypoints:
-    """Ours: `q_waypoint ||p(t_w) - w||^2` for each waypoint inside the horizon, no rows.
-
-    Passing a waypoint (`pass_weight` > 0): the env counts a waypoint only within its tolerance,
-    and an overdue one's time is only a guess, so a plan could cut the corner to the next one
-    and pass it by 0.45 m; the robot then drove on and came back (5 s lost, traced at the
-    intersection). When the previous plan passes the next waypoint, within `PASS_REACH` m of
-    the robot, by more than `pass_distance`, that waypoint is pulled at the plan's closest
-    approach instead, `pass_weight` times as hard: the linearisation of a closest-approach
-    constraint."""
+    """Ours: `q_waypoint ||p(t_w) - w||^2` for each waypoint inside the horizon, no rows."""
 
     num_rows = 0
-    PASS_REACH = 2.0  # m: the next waypoint this near is the one to pass
-    _FINE = 0.04  # s between the times searched for the closest approach
 
-    def __init__(self, basis: TrajectoryBasis, q_waypoint: float, horizon: float,
-                 pass_weight: float = 0.0, pass_distance: float = 0.2) -> None:
+    def __init__(self, basis: TrajectoryBasis, q_waypoint: float) -> None:
         self.basis, self.q = basis, q_waypoint
-        self.pass_weight, self.pass_distance = pass_weight, pass_distance
-        self.fine = np.arange(self._FINE, horizon + 1e-9, self._FINE)
 
-    def cost_terms(self, target: Target, position: np.ndarray,
-                   prev: np.ndarray | None) -> list[CostTerm]:
-        inside = list(target.inside)
-        first = self._pass(inside[0][0], position, prev) if inside else None
+    def cost_terms(self, target: Target) -> list[CostTerm]:
         terms = []
-        for k, (xy, t) in enumerate(inside):
-            q = self.q
-            if k == 0 and first is not None:
-                t, q = first, self.q * self.pass_weight
+        for xy, t in target.inside:
             r = self.basis.rows2([t], 0)[0]  # (2, nv)
-            terms.append((2.0 * q * r.T @ r, -2.0 * q * r.T @ xy))
+            terms.append((2.0 * self.q * r.T @ r, -2.0 * self.q * r.T @ xy))
         return terms
-
-    def _pass(self, w: np.ndarray, position: np.ndarray, prev: np.ndarray | None
-              ) -> float | None:
-        """The previous plan's time of closest approach to `w` when it passes `w` by more
-        than `pass_distance` (None: no plan, off, or `w` farther than `PASS_REACH`)."""
-        if (prev is None or self.pass_weight <= 0.0
-                or math.hypot(w[0] - position[0], w[1] - position[1]) > self.PASS_REACH):
-            return None
-        d = np.hypot(*(self.basis.evaluate(prev, self.fine) - w).T)
-        k = int(d.argmin())
-        return float(self.fine[k]) if d[k] > self.pass_distance else None
 
     def blocks(self, waypoints: Waypoints) -> list[K.ConstraintBlock]:
         return []
@@ -143,8 +111,7 @@ def make_waypoint_term(config: WaypointConfig, basis: TrajectoryBasis, horizon: 
                        num_waypoints: int) -> WaypointTerm:
     if config.mode == "equality":
         return EqualityWaypoints(basis, horizon, num_waypoints)
-    return SoftWaypoints(basis, config.q_waypoint, horizon, config.pass_weight,
-                         config.pass_distance)
+    return SoftWaypoints(basis, config.q_waypoint)
 
 
 class DerivativeLimits:
@@ -240,7 +207,7 @@ class QPBuilder:
         terms = [(self.H_der, np.zeros(self.nv)),
                  costs.terminal_cost(self.basis, target.point, cfg.q_final,
                                      cfg.q_final_vel if target.stop else 0.0)]
-        terms += self.waypoints.cost_terms(target, ego.position, prev)
+        terms += self.waypoints.cost_terms(target)
         if len(circles) and cfg.q_obs > 0:
             base = prev if prev is not None else self.hold(ego.position)
             terms.append(costs.obstacle_cost(

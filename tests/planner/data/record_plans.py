@@ -31,9 +31,9 @@ STEPS = 80
 def before() -> PlannerConfig:
     """`best` as it was when the runs were recorded (options added since then turned off)."""
     return PlannerConfig.best().replace(
-        waypoints={"target": "beyond_horizon", "pass_weight": 0.0},
+        waypoints={"target": "beyond_horizon"},
         regions={"obstacle_normals": "position", "overlap_margin": 1e-3, "slide": "none"},
-        perception={"memory": 0.0, "bridge_rays": 0, "lost_peers": False},
+        perception={"memory": 0.0, "bridge_rays": 0},
         deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True},
         guidance={"mode": "none"})
 
