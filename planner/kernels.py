@@ -169,6 +169,17 @@ def slide_planes(p, v, now, pv, r_sum, ages, present, ts, ramp, max_age, priorit
     return slid
 
 
+@numba.njit(nt.UniTuple(f8, 2)(R2, i8, i8), **_JIT)
+def _mean(P, i0, i1):  # pragma: no cover - compiled
+    """The mean of the points P[i0:i1], summed in order."""
+    mx, my = 0.0, 0.0
+    for i in range(i0, i1):
+        mx += P[i, 0]
+        my += P[i, 1]
+    n = i1 - i0
+    return mx / n, my / n
+
+
 @numba.njit(nt.void(R2, RI1, RI1, R1, f8, f8, i8, W2, W1, WB1), **_JIT)
 def fit_circles(P, first, stop, origin, max_fit_radius, fit_tol, min_points, center, radius,
                 fitted):  # pragma: no cover - compiled
@@ -177,11 +188,7 @@ def fit_circles(P, first, stop, origin, max_fit_radius, fit_tol, min_points, cen
     for k in range(first.shape[0]):
         i0, i1 = first[k], stop[k]
         n = i1 - i0
-        mx, my = 0.0, 0.0
-        for i in range(i0, i1):
-            mx += P[i, 0]
-            my += P[i, 1]
-        mx, my = mx / n, my / n
+        mx, my = _mean(P, i0, i1)
         suu, svv, suv, ru, rv = 0.0, 0.0, 0.0, 0.0, 0.0
         for i in range(i0, i1):
             u, v = P[i, 0] - mx, P[i, 1] - my
@@ -473,11 +480,7 @@ def disc_centres(P, first, stop, origin, radius, steps, center, rms, chord):  # 
     for k in range(first.shape[0]):
         i0, i1 = first[k], stop[k]
         n = i1 - i0
-        mx, my = 0.0, 0.0
-        for i in range(i0, i1):
-            mx += P[i, 0]
-            my += P[i, 1]
-        mx, my = mx / n, my / n
+        mx, my = _mean(P, i0, i1)
         ux, uy = mx - origin[0], my - origin[1]
         dist = math.hypot(ux, uy)
         chord[k] = math.hypot(P[i1 - 1, 0] - P[i0, 0], P[i1 - 1, 1] - P[i0, 1])

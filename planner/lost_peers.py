@@ -156,8 +156,7 @@ class LostPeerTracker:
         have = peers.present
         t, cfg = ego.time, self.cfg
         last, self._heard = self._heard, (t, peers)
-        count = peers.count
-        if last is not None and count < last[1].count:  # a peer gone (or more left the slots)
+        if last is not None and peers.count < last[1].count:  # a peer gone (or more left the slots)
             self._note_lost(t, *_heard_now(peers), *last)
         new_scan = scan_time > self._last_scan + 1e-9  # the lidar may be slower
         self._last_scan = max(self._last_scan, scan_time)
@@ -170,10 +169,11 @@ class LostPeerTracker:
         # a lost peer no cluster continued at once left the episode (its body left the physics)
         self._tracks = [tr for tr in self._tracks
                         if (tr.confirmed or (tr.from_lidar and not tr.static))
-                        and t - tr.seen <= cfg.lost_peer_coast + 1e-9
-                        and not (len(heard) and (np.hypot(*(heard - tr.position(t)).T)
-                                                 < HEARD_OVERLAP * (heard_r + tr.radius))
-                                     .any())]
+                        and t - tr.seen <= cfg.lost_peer_coast + 1e-9]
+        if self._tracks and len(heard):  # heard again
+            again = _heard_at(np.array([tr.position(t) for tr in self._tracks]),
+                              np.array([tr.radius for tr in self._tracks]), heard, heard_r)
+            self._tracks = [tr for tr, h in zip(self._tracks, again) if not h]
         free = np.flatnonzero(~have)
         tracks = [tr for tr in self._tracks if tr.confirmed]
         self.num_tracked = n = min(len(free), len(tracks))
@@ -199,12 +199,8 @@ class LostPeerTracker:
         then, radii = _heard_now(before)
         vel = before.velocities[before.present]
         now = then + vel * (t - t0)
-        if len(heard):  # still heard: a heard peer where it is (the slots hold no robot ids)
-            d = np.hypot(now[:, None, 0] - heard[None, :, 0], now[:, None, 1] - heard[None, :, 1])
-            lost = np.flatnonzero(~(d < HEARD_OVERLAP * (radii[:, None] + heard_r[None, :]))
-                                  .any(axis=1))
-        else:
-            lost = np.arange(len(now))
+        # still heard: a heard peer where it is (the slots hold no robot ids)
+        lost = np.flatnonzero(~_heard_at(now, radii, heard, heard_r))
         for i in lost:
             p, v, r = now[i], vel[i], radii[i]
             near = [tr for tr in self._tracks if math.dist(tr.position(t), p) < GATE]
@@ -213,7 +209,7 @@ class LostPeerTracker:
                     tr.from_lidar, tr.radius, tr.velocity = False, float(r), v.copy()
                 continue
             if len(self._tracks) >= MAX_TRACKS:  # a heard robot before any never-heard disc
-                idle = [i for i, tr in enumerate(self._tracks) if not tr.confirmed]
+                idle = [j for j, tr in enumerate(self._tracks) if not tr.confirmed]
                 if not idle:
                     continue
                 del self._tracks[idle[0]]
@@ -278,13 +274,23 @@ class LostPeerTracker:
                         centres[fresh, None, 1] - last[None, :, 1])
         k = step.argmin(axis=1)
         step = step[np.arange(len(fresh)), k]
-        for j, kk in zip(fresh[(step >= 0.5 * LIDAR_SPEED * (t - t_last)) & (step <= GATE)],
-                         k[(step >= 0.5 * LIDAR_SPEED * (t - t_last)) & (step <= GATE)]):
+        moved = (step >= 0.5 * LIDAR_SPEED * (t - t_last)) & (step <= GATE)
+        for j, kk in zip(fresh[moved], k[moved]):
             if len(self._tracks) >= MAX_TRACKS:
                 break
             tr = _Track(t_last, last[kk].copy(), np.zeros(2), radius, from_lidar=True)
             tr.add(t, centres[j].copy(), self.cfg.lost_peer_window, True)
             self._tracks.append(tr)
+
+
+def _heard_at(points: np.ndarray, radii: np.ndarray, heard: np.ndarray,
+              heard_r: np.ndarray) -> np.ndarray:
+    """Per disc (`points` (M, 2), `radii`), whether a heard peer's disc overlaps it by
+    `HEARD_OVERLAP` of their radii's sum: the same robot (two never come nearer)."""
+    if not len(heard):
+        return np.zeros(len(points), dtype=bool)
+    d = np.hypot(points[:, None, 0] - heard[None, :, 0], points[:, None, 1] - heard[None, :, 1])
+    return (d < HEARD_OVERLAP * (radii[:, None] + heard_r[None, :])).any(axis=1)
 
 
 def _heard_now(peers: PeerStates) -> tuple[np.ndarray, np.ndarray]:
