@@ -11,6 +11,8 @@ Policies (`--policies`, default all three), every one on the same seeds 0..K-1 (
 
 - `qp`: the decentralized QP planner, `PlannerConfig.preset('best')`;
 - `qp_paper`: the same planner with the paper's method and numbers, `preset('paper')`;
+- `qp_yield`: best, with the waypoints shared on the link and yielding by priority
+  (`LinkConfig(share_waypoint=True)`, `RegionConfig(yield_to_priority=True)`);
 - `orca`: the ORCA baseline, `baselines.make_policy_factory('orca', env)`.
 
 Cells (`--cells`, default: all of the table below). Each keeps its scenario's own defaults
@@ -83,9 +85,11 @@ from common import (  # noqa: E402
     save_results,
 )
 
-POLICIES = ("qp", "qp_paper", "orca")
+POLICIES = ("qp", "qp_paper", "qp_yield", "orca")
 POLICY_LEGEND = {"qp": "the QP planner, PlannerConfig.preset('best')",
                  "qp_paper": "the QP planner, PlannerConfig.preset('paper')",
+                 "qp_yield": "best with LinkConfig(share_waypoint=True) and "
+                             "RegionConfig(yield_to_priority=True)",
                  "orca": "the ORCA baseline"}
 PRESET_POLICY = {"best": "qp", "paper": "qp_paper"}  # the old --presets
 GROUND_MAX_CYCLES = 2500  # 100 s at dt 0.04: the Turtlebots (0.22 m/s) need longer than 40 s
@@ -168,20 +172,26 @@ def cell_env_kwargs(cell: Cell, max_cycles: int | None, ground_max_cycles: int) 
     return kwargs
 
 
-def make_env(cell: Cell, max_cycles: int | None, ground_max_cycles: int):
+def make_env(cell: Cell, max_cycles: int | None, ground_max_cycles: int,
+             policy: str = "qp"):
+    """The cell's env; `qp_yield` adds the shared waypoints to the cell's link."""
     import mrenv
 
-    return mrenv.parallel_env(cell.scenario, **cell_env_kwargs(cell, max_cycles,
-                                                                ground_max_cycles))
+    kwargs = cell_env_kwargs(cell, max_cycles, ground_max_cycles)
+    if policy == "qp_yield":
+        kwargs["link"] = {**kwargs.get("link", {}), "share_waypoint": True}
+    return mrenv.parallel_env(cell.scenario, **kwargs)
 
 
 def make_policies(policy: str, env: Any) -> dict:
-    if policy in ("qp", "qp_paper"):
+    if policy in ("qp", "qp_paper", "qp_yield"):
         from planner import PlannerConfig
         from planner import make_policies as planner_policies
 
-        preset = "best" if policy == "qp" else "paper"
-        return dict(planner_policies(env, PlannerConfig.preset(preset)))
+        config = PlannerConfig.preset("paper" if policy == "qp_paper" else "best")
+        if policy == "qp_yield":
+            config = config.replace(regions={"yield_to_priority": True})
+        return dict(planner_policies(env, config))
     if policy == "orca":
         from baselines import make_policy_factory
 
@@ -219,7 +229,7 @@ def episode(task: tuple) -> dict:
     t0 = time.perf_counter()
     n = int(cell.kwargs.get("num_robots", 0))
     try:
-        env = make_env(cell, max_cycles, ground_max_cycles)
+        env = make_env(cell, max_cycles, ground_max_cycles, policy)
         n = env.n
         res = mrenv.rollout(env, make_policies(policy, env), seed=seed,
                             on_time_tolerance=tolerance)

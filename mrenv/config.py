@@ -223,6 +223,12 @@ class LinkConfig:
     The robots listed in `silent` (by index) stop sending altogether from episode time
     `silent_after` on: their peers forget them at once (as when a robot leaves the episode) and
     hear nothing more; their own observations are unaffected.
+
+    `share_waypoint` (off: the paper's states-only message): each message also carries the
+    sender's current waypoint and its priority, the waypoint's stamp plus `PRIORITY_TIE` s
+    times the sender's index (lower goes first; distinct for every pair). The observation then
+    ends with `priority` (the robot's own) and `peer_waypoints` (one row per peer row: x, y,
+    priority), see `mrenv.observation`. The planner's `RegionConfig.yield_to_priority` uses it.
     """
 
     comm_range: float = math.inf
@@ -233,6 +239,7 @@ class LinkConfig:
     noise_std: float = 0.0
     silent: tuple[int, ...] = ()
     silent_after: float = 0.0
+    share_waypoint: bool = False
 
     def __post_init__(self) -> None:
         w = "LinkConfig"
@@ -257,6 +264,8 @@ class LinkConfig:
             self.silent_after, bool) and math.isfinite(self.silent_after)
             and self.silent_after >= 0, w, "silent_after", self.silent_after,
             "a finite number >= 0 (episode time, s)")
+        check(isinstance(self.share_waypoint, bool), w, "share_waypoint", self.share_waypoint,
+              "True or False")
 
 
 @dataclass(frozen=True)

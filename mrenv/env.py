@@ -20,7 +20,7 @@ from mrenv.observation import STATE_ROBOT_FIELDS, ObservationLayout, StateLayout
 from mrenv.rewards import TERMS, reward_terms, total_reward
 from mrenv.robots import TeamDynamics
 from mrenv.scenarios import ScenarioSpec, make_scenario
-from mrenv.sensors import Lidar, PeerLink
+from mrenv.sensors import PRIORITY_TIE, Lidar, PeerLink, priorities
 from mrenv.tasks import TaskTracker
 from mrenv.team import TeamState, readonly, readonly_copy
 from mrenv.world import World
@@ -248,6 +248,7 @@ class MultiRobotEnv(ParallelEnv):
             ray_angles=tuple(float(a) for a in self.lidar.angles),
             lidar_range=float(cfg.lidar.range),
             dt=float(cfg.dt),
+            share_waypoint=cfg.link.share_waypoint,
         )
         self.dynamics = TeamDynamics(self.specs)
         self._extent = np.array([s.extent for s in self.specs])
@@ -373,6 +374,11 @@ class MultiRobotEnv(ParallelEnv):
             [0.0, b.xy_low[0] - noise, b.xy_low[1] - noise, -pv, -pv, -a, -a, 0.0, 0.0, 0.0, 0.0],
             [1.0, b.xy_high[0] + noise, b.xy_high[1] + noise, pv, pv, a, a, ext[0], ext[1], 1.0,
              t])
+        if lay.share_waypoint:  # priorities: stamps (>= 0) plus the index tie-break
+            top = tl_hi + PRIORITY_TIE * self.n
+            put("priority", 0.0, top)
+            put("peer_waypoints", [b.xy_low[0], b.xy_low[1], 0.0],
+                [b.xy_high[0], b.xy_high[1], top])
         return gymnasium.spaces.Box(low.astype(np.float32), high.astype(np.float32),
                                     dtype=np.float32)
 
@@ -772,7 +778,8 @@ class MultiRobotEnv(ParallelEnv):
                                                      circles, so, co, self.np_random,
                                                      self_id=idx)
             self.scan_time = self.time
-        self.link.update(self.time, self.pos, self.vel, self.acc, self.active, self.np_random)
+        self.link.update(self.time, self.pos, self.vel, self.acc, self.active, self.np_random,
+                         priorities(self.tasks.target()) if self.link.share else None)
 
     def _waypoint_base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`tasks.upcoming(0.0, K)` (x, y, stamp, valid; zero rows invalid), its valid mask and
@@ -790,6 +797,15 @@ class MultiRobotEnv(ParallelEnv):
         np.subtract(stamp, self.time, out=out[..., 2], where=valid)  # invalid rows stay 0
         return out
 
+    def _put_shared(self, o: np.ndarray, peer_waypoints: np.ndarray) -> None:
+        """Write `priority` and `peer_waypoints` (`LinkConfig.share_waypoint`) into the rows
+        `o`, clipped to the observation's bounds."""
+        sl, n = self.layout.slices, self.n
+        for name, value in (("priority", priorities(self.tasks.target())[:, 2:3]),
+                            ("peer_waypoints", peer_waypoints.reshape(n, -1))):
+            s = sl[name]
+            o[:, s] = np.clip(value, self._obs_low[s], self._obs_high[s])
+
     def _observe(self, idx: Any) -> dict[str, np.ndarray]:
         """Observations of the robots `idx` (a list or array of indices), keyed by agent."""
         kern = self._kernels
@@ -797,11 +813,16 @@ class MultiRobotEnv(ParallelEnv):
         if kern is not None:
             o32 = np.empty((n, self.layout.size), dtype=np.float32)
             link = self.link
-            now = link._now if link.ideal else None
+            now = link._now if link.ideal and not link.share else None
             if now is not None and now[1] is self.pos and now[2] is self.vel \
                     and now[3] is self.acc:  # the ideal link's rows, inside the same loop
                 peers, active, sending, peer_age = self._peer_shape, now[4], now[5], \
                     self.time - now[0]
+            elif link.share:
+                peers, shared = link.rows_and_waypoints(self.time, self.pos)
+                peers = peers.reshape(n, -1)
+                active = sending = self.active
+                peer_age = 0.0
             else:
                 peers = link.rows(self.time, self.pos).reshape(n, -1)
                 active = sending = self.active
@@ -812,6 +833,8 @@ class MultiRobotEnv(ParallelEnv):
                                   self.time - self.scan_time, peers, peers is self._peer_shape,
                                   active, sending, self._extent, self._is_box, peer_age,
                                   self._obs_low, self._obs_high, o32)
+            if link.share:
+                self._put_shared(o32, shared)
             return self._keyed(idx, o32)
         lay, sl = self.layout, self.layout.slices
         o = self._obs_template.copy()  # body and limits never change
@@ -826,7 +849,13 @@ class MultiRobotEnv(ParallelEnv):
         o[:, sl["waypoints"]] = self.tasks.upcoming(self.time, lay.num_waypoints).reshape(n, -1)
         o[:, sl["lidar"]] = self.scan
         o[:, sl["lidar_age"]] = self.time - self.scan_time
-        o[:, sl["peers"]] = self.link.rows(self.time, self.pos, compiled=False).reshape(n, -1)
+        if self.link.share:
+            peers, shared = self.link.rows_and_waypoints(self.time, self.pos)
+            o[:, sl["peers"]] = peers.reshape(n, -1)
+            self._put_shared(o, shared)
+        else:
+            o[:, sl["peers"]] = self.link.rows(self.time, self.pos,
+                                               compiled=False).reshape(n, -1)
         # inside the observation space by construction, up to the link noise's Gaussian tails
         # and a robot pushed through a wall
         np.maximum(o, self._obs_low, out=o)

@@ -16,6 +16,8 @@ Every robot's observation is one flat `Box(float32)` vector in world-frame SI un
 | `lidar` | (R,) | ranges (m), `range` where nothing is hit |
 | `lidar_age` | (1,) | time since that scan was taken (s) |
 | `peers` | (K, 11) | nearest heard peers: see `mrenv.sensors.PEER_FIELDS` |
+| `priority` | (1,) | only with `LinkConfig(share_waypoint=True)`: own priority (lower goes first) |
+| `peer_waypoints` | (K, 3) | only then: each peer row's current waypoint x, y and priority |
 
 The layout also carries the static facts a consumer needs to decode it: ray angles relative to
 the heading, the lidar range and the control period `dt`.
@@ -27,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mrenv.sensors import PEER_COLS, PEER_FIELDS
+from mrenv.sensors import PEER_COLS, PEER_FIELDS, PEER_WAYPOINT_FIELDS
 
 WAYPOINT_FIELDS = ("x", "y", "time_left", "valid")
 BODY_FIELDS = ("length", "width", "is_box", "radius")
@@ -49,6 +51,8 @@ class ObservationLayout:
     lidar_range: float
     dt: float = 0.04
     """Control period (s): the env's `config.dt`; the time between two observations."""
+    share_waypoint: bool = False
+    """`LinkConfig.share_waypoint`: the layout ends with `priority` and `peer_waypoints`."""
     fields: tuple[tuple[str, tuple[int, ...]], ...] = field(init=False)
     slices: dict[str, slice] = field(init=False, compare=False, repr=False)
     size: int = field(init=False)
@@ -69,7 +73,8 @@ class ObservationLayout:
             ("lidar", (self.num_rays,)),
             ("lidar_age", (1,)),
             ("peers", (self.max_peers, len(PEER_FIELDS))),
-        )
+        ) + ((("priority", (1,)), ("peer_waypoints", (self.max_peers, len(PEER_WAYPOINT_FIELDS))))
+             if self.share_waypoint else ())
         slices, start = {}, 0
         for name, shape in spec:
             size = int(np.prod(shape))

@@ -164,6 +164,17 @@ def _raycast() -> ModuleType:
 # Columns of one peer message / observation row.
 PEER_FIELDS = ("present", "px", "py", "vx", "vy", "ax", "ay", "length", "width", "is_box", "age")
 PEER_COLS = {name: i for i, name in enumerate(PEER_FIELDS)}
+# Columns of a `peer_waypoints` row (`LinkConfig.share_waypoint`), aligned with the peer rows.
+PEER_WAYPOINT_FIELDS = ("wx", "wy", "priority")
+PRIORITY_TIE = 1e-4  # s per robot index added to the stamp: distinct priorities for every pair
+
+
+def priorities(targets: np.ndarray) -> np.ndarray:
+    """(N, 3) rows x, y, priority of each robot's current waypoint (`TaskTracker.target()`
+    rows x, y, stamp): the priority is the stamp plus `PRIORITY_TIE` times the robot's index."""
+    out = np.array(targets[:, :3], dtype=np.float64)
+    out[:, 2] += PRIORITY_TIE * np.arange(len(out))
+    return out
 
 
 def footprint_radius(length: np.ndarray | float, width: np.ndarray | float,
@@ -191,6 +202,8 @@ class PeerLink:
     def __init__(self, cfg: LinkConfig, n: int, extents: np.ndarray, is_box: np.ndarray) -> None:
         self.cfg = cfg
         self.n = n
+        self.share = cfg.share_waypoint  # messages also carry (wx, wy, priority)
+        self._width = 7 + (len(PEER_WAYPOINT_FIELDS) if self.share else 0)
         self.period = 0.0 if cfg.rate_hz is None else 1.0 / cfg.rate_hz
         self.extents = extents
         self.is_box = is_box
@@ -206,7 +219,8 @@ class PeerLink:
         n = self.n
         self.last_send = -math.inf
         self.pending: list[tuple[float, np.ndarray, np.ndarray]] = []  # (time, msg, delivered)
-        self.msg = np.zeros((n, n, 7))  # receiver, sender: px py vx vy ax ay t_sent
+        # receiver, sender: px py vx vy ax ay t_sent (and wx wy priority when shared)
+        self.msg = np.zeros((n, n, self._width))
         self.have = np.zeros((n, n), dtype=bool)
 
     def update(
@@ -217,19 +231,23 @@ class PeerLink:
         acc: np.ndarray,
         active: np.ndarray,
         rng: np.random.Generator,
+        intent: np.ndarray | None = None,
     ) -> None:
-        """Send (when due) and deliver (when their latency has passed) messages at `time`."""
+        """Send (when due) and deliver (when their latency has passed) messages at `time`.
+        `intent` (N, 3): each robot's `priorities` row, sent with its state when shared."""
         cfg = self.cfg
         n = self.n
         sending = active  # senders: the active robots less the silent ones once they fall silent
         if cfg.silent and time >= cfg.silent_after - 1e-9:
             sending = active & ~self.silent
+        self._intent = intent
         if self.ideal:
             self._now = (time, pos, vel, acc, active, sending)
             return
         if self.period == 0.0 or time - self.last_send >= self.period - 1e-9:
             self.last_send = time
-            state = np.concatenate((pos, vel, acc, np.full((n, 1), time)), axis=1)
+            state = np.concatenate((pos, vel, acc, np.full((n, 1), time))
+                                   + ((intent,) if self.share else ()), axis=1)
             if cfg.noise_std > 0.0:
                 state[:, 0:2] += rng.normal(0.0, cfg.noise_std, size=(n, 2))
                 state[:, 2:4] += rng.normal(0.0, 0.1 * cfg.noise_std, size=(n, 2))
@@ -244,7 +262,7 @@ class PeerLink:
         keep = []
         for sent, state, ok in self.pending:
             if sent + cfg.latency_s <= time + 1e-9:
-                self.msg[ok] = np.broadcast_to(state[None], (n, n, 7))[ok]
+                self.msg[ok] = np.broadcast_to(state[None], (n, n, self._width))[ok]
                 self.have |= ok
             else:
                 keep.append((sent, state, ok))
@@ -256,8 +274,20 @@ class PeerLink:
 
         The ideal link's rows come from a compiled loop (`mrenv.kernels.peer_rows_ideal`;
         `compiled=False`: the numpy code, the same rows)."""
+        return self._rows(time, pos, compiled)[0]
+
+    def rows_and_waypoints(self, time: float, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`rows` and, aligned with them, the (N, max_peers, 3) `peer_waypoints` rows (the
+        senders' shared waypoints and priorities; zero where a row is empty)."""
+        peers, waypoints = self._rows(time, pos, False, True)
+        assert waypoints is not None
+        return peers, waypoints
+
+    def _rows(self, time: float, pos: np.ndarray, compiled: bool,
+              with_waypoints: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
         n, k = self.n, self.cfg.max_peers
         out = np.zeros((n, k, len(PEER_FIELDS)))
+        wps = np.zeros((n, k, len(PEER_WAYPOINT_FIELDS))) if with_waypoints else None
         kk = min(k, n)
         recv = np.arange(n)[:, None]
         if self.ideal and compiled:  # the same rows from one compiled loop
@@ -266,7 +296,7 @@ class PeerLink:
 
             peer_rows_ideal(pos, p, v, a, active, sending, self.extents, self.is_box, time - t_sent,
                             out)
-            return out
+            return out, None
         if self.ideal:  # every active robot hears every other one's current state
             t_sent, p, v, a, active, sending = self._now
             have = sending[None, :] & active[:, None]
@@ -275,7 +305,7 @@ class PeerLink:
         else:
             have, sender = self.have, self.msg[..., 0:2]
         if not have.any():
-            return out
+            return out, wps
         d = np.hypot(sender[..., 0] - pos[:, None, 0], sender[..., 1] - pos[:, None, 1])
         order = np.argsort(np.where(have, d, np.inf), axis=1, kind="stable")[:, :kk]
         sel = have[recv, order]
@@ -293,4 +323,8 @@ class PeerLink:
         rows[..., 7:9] = self.extents[order]
         rows[..., 9] = self.is_box[order]
         rows[~sel] = 0.0
-        return out
+        if wps is not None:
+            w = wps[:, :kk]
+            w[:] = self._intent[order] if self.ideal else self.msg[recv, order, 7:]
+            w[~sel] = 0.0
+        return out, wps

@@ -272,6 +272,10 @@ class MultiRobotVectorEnv(VectorEnv):
                     or e.scenario.options != e0.scenario.options):
                 raise ConfigError("every world of a vector env needs the same scenario, scenario "
                                   "options and config")
+        if e0.config.link.share_waypoint:
+            raise ConfigError("link.share_waypoint = True is not supported by the vector env "
+                              "(its compiled observation has the states-only peer rows); "
+                              "allowed: False, or mrenv.parallel_env for shared waypoints")
         self.envs = envs
         self.autoreset = autoreset
         # the compiled kernels, bound once: an import statement in the step costs a microsecond

@@ -164,7 +164,10 @@ class RegionConfig:
     sample rows only): the plane of a pair follows both robots' constant-velocity predictions
     over the horizon instead of holding today's midpoint — 'predicted' for every pair whose
     predictions pass clear, 'priority' (best) also giving
-    right of way at a crossing to the robot nearer it (`planner.regions.BufferedRegions`)."""
+    right of way at a crossing to the robot nearer it (`planner.regions.BufferedRegions`).
+    `yield_to_priority` (ours, needs `LinkConfig(share_waypoint=True)`; without it, no effect):
+    one more face per peer keeps the ego out of the way of every peer of higher priority
+    (`planner.yielding`)."""
 
     mode: RegionMode = "buffered"
     prediction: Prediction = "constant_acceleration"
@@ -174,6 +177,7 @@ class RegionConfig:
     obstacle_normals: ObstacleNormals = "path"
     overlap_margin: float = 0.0
     slide: Slide = "priority"
+    yield_to_priority: bool = False
 
     def __post_init__(self) -> None:
         _check_choices(self)

@@ -187,7 +187,11 @@ class LostPeerTracker:
             pos[slot], vel[slot], acc[slot] = tr.centres[-1], tr.velocity, 0.0
             ages[slot] = t - tr.times[-1]
             radii[slot] = tr.radius
-        ego = replace(ego, peers=PeerStates(present, pos, vel, acc, ages, radii))
+        wps = prio = None
+        if peers.waypoints is not None and peers.priorities is not None:  # a lost peer: no way
+            wps, prio = peers.waypoints.copy(), peers.priorities.copy()       # given to it
+            wps[free[:n]], prio[free[:n]] = pos[free[:n]], np.inf
+        ego = replace(ego, peers=PeerStates(present, pos, vel, acc, ages, radii, wps, prio))
         # their returns, as a heard peer's (a grazing ray's return can be a cluster of its own)
         at_scan = np.array([tr.position(scan_time) for tr in tracks])
         circles = drop_peers(circles, clusters, at_scan, np.array([tr.radius for tr in tracks]))

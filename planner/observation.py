@@ -8,12 +8,14 @@ turns it into an `EgoObservation` (float64, world frame, SI units) with the peer
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from mrenv.observation import BODY_COLS, LIMIT_COLS, WAYPOINT_COLS, ObservationLayout
-from mrenv.sensors import PEER_COLS, footprint_radius
+from mrenv.sensors import PEER_COLS, PEER_WAYPOINT_FIELDS, footprint_radius
+
+PEER_WAYPOINT_COLS = {name: i for i, name in enumerate(PEER_WAYPOINT_FIELDS)}
 
 
 def _pair(cols: dict[str, int], first: str) -> slice:
@@ -38,6 +40,8 @@ class PeerStates:
     `present` (K,) marks filled slots; `positions`, `velocities`, `accelerations` (K, 2) are the
     states as sent, `ages` (K,) how old they are (s), `radii` (K,) the footprints' bounding
     radii (the env sends a circle's diameter as length and width, a box's two sides).
+    With `LinkConfig(share_waypoint=True)`: `waypoints` (K, 2) each sender's current waypoint,
+    `priorities` (K,) its priority (lower goes first: `planner.yielding`); else None.
     """
 
     present: np.ndarray
@@ -46,6 +50,8 @@ class PeerStates:
     accelerations: np.ndarray
     ages: np.ndarray
     radii: np.ndarray
+    waypoints: np.ndarray | None = None
+    priorities: np.ndarray | None = None
 
     @property
     def count(self) -> int:
@@ -71,6 +77,7 @@ class EgoObservation:
     lidar: np.ndarray  # (R,) ranges
     lidar_age: float
     peers: PeerStates
+    priority: float | None = None  # the ego's own, as its peers see it (shared waypoints only)
 
 
 def decode(observation: np.ndarray, layout: ObservationLayout) -> EgoObservation:
@@ -87,6 +94,13 @@ def decode(observation: np.ndarray, layout: ObservationLayout) -> EgoObservation
         radii=footprint_radius(rows[:, PEER_COLS["length"]], rows[:, PEER_COLS["width"]],
                                rows[:, PEER_COLS["is_box"]] > 0.5),
     )
+    priority = None
+    if layout.share_waypoint:
+        shared = o["peer_waypoints"]
+        prio = np.where(peers.present, shared[:, PEER_WAYPOINT_COLS["priority"]], np.inf)
+        peers = replace(peers, waypoints=shared[:, _pair(PEER_WAYPOINT_COLS, "wx")],
+                        priorities=prio)
+        priority = float(o["priority"][0])
     return EgoObservation(
         time=float(o["time"][0]),
         position=o["position"],
@@ -105,4 +119,5 @@ def decode(observation: np.ndarray, layout: ObservationLayout) -> EgoObservation
         lidar=o["lidar"],
         lidar_age=float(o["lidar_age"][0]),
         peers=peers,
+        priority=priority,
     )

@@ -162,3 +162,73 @@ def test_peer_leaving_range_keeps_its_last_message_and_ages():
         np.testing.assert_allclose([p["px"][0], p["py"][0]], last_in_range, atol=1e-6)
     assert len(ages) >= 3
     np.testing.assert_allclose(np.diff(ages), 0.04, atol=1e-6)
+
+
+def _shared_rows_match_senders(env, obs, targets):
+    """Every peer row's shared waypoint and priority are its sender's (found by position)."""
+    from mrenv.sensors import PRIORITY_TIE
+
+    for agent in env.agents:
+        o = env.layout.unpack(obs[agent])
+        i = env.agent_index[agent]
+        assert o["priority"][0] == np.float32(targets[i, 2] + PRIORITY_TIE * i)
+        rows, shared = o["peers"], o["peer_waypoints"]
+        for row, wp in zip(rows, shared):
+            if row[PEER_COLS["present"]] < 0.5:
+                assert (wp == 0).all()
+                continue
+            j = int(np.argmin(np.hypot(*(env.pos - row[1:3]).T)))
+            np.testing.assert_array_equal(
+                wp, np.float32([targets[j, 0], targets[j, 1], targets[j, 2] + PRIORITY_TIE * j]))
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_shared_waypoints_follow_the_peer_rows(monkeypatch, compiled):
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("mrenv.env"), "COMPILED", compiled)
+    env = mrenv.parallel_env("doorway", num_robots=6, link={"share_waypoint": True,
+                                                            "max_peers": 4})
+    assert env.layout.names[-2:] == ("priority", "peer_waypoints")
+    assert env.layout.shape_of("peer_waypoints") == (4, 3)
+    obs, _ = env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        _shared_rows_match_senders(env, obs, env.tasks.target())
+        assert all(env.observation_space(a).contains(obs[a]) for a in obs)
+        obs, *_ = env.step(random_actions(env, rng))
+    # the states-only layout is untouched
+    plain = mrenv.parallel_env("doorway", num_robots=6, link={"max_peers": 4})
+    assert plain.layout.size == env.layout.size - 1 - 4 * 3
+
+
+def test_shared_waypoints_travel_with_the_delayed_message():
+    """With latency, a row's waypoint is the sender's when the message was sent (the same
+    message as its state): at the step a sender reaches a waypoint, peers still see the old."""
+    env = mrenv.parallel_env("doorway", num_robots=4,
+                             link={"share_waypoint": True, "latency_s": 0.12})
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    history = []
+    for _ in range(30):
+        history.append(env.tasks.target().copy())
+        obs, *_ = env.step({a: 0.3 * rng.uniform(-1, 1, 2) for a in env.agents})
+    # 0.12 s = 3 steps: the rows carry the targets of three sends ago (sent before the step)
+    sent = history[-3]
+    for agent in env.agents:
+        o = env.layout.unpack(obs[agent])
+        for row, wp in zip(o["peers"], o["peer_waypoints"]):
+            if row[0] > 0.5:
+                j = int(round((wp[2] - sent[:, 2][np.argmin(abs(sent[:, 2] - wp[2]))]) / 1e-4))
+                assert 0 <= j < 4
+                np.testing.assert_allclose(wp[:2], sent[j, :2], atol=1e-6)
+
+
+def test_the_vector_env_refuses_shared_waypoints():
+    from mrenv.errors import ConfigError
+    from mrenv.vector import MultiRobotVectorEnv
+
+    with pytest.raises(ConfigError, match="share_waypoint"):
+        MultiRobotVectorEnv("doorway", 2, num_robots=2, link={"share_waypoint": True})
+    with pytest.raises(ConfigError, match="share_waypoint"):
+        mrenv.parallel_env("doorway", link={"share_waypoint": 1})
