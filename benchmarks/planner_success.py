@@ -11,8 +11,8 @@ Policies (`--policies`, default all three), every one on the same seeds 0..K-1 (
 
 - `qp`: the decentralized QP planner, `PlannerConfig.preset('best')`;
 - `qp_paper`: the same planner with the paper's method and numbers, `preset('paper')`;
-- `qp_yield`: best, with the waypoints shared on the link and yielding by priority
-  (`LinkConfig(share_waypoint=True)`, `RegionConfig(yield_to_priority=True)`);
+- `qp_yield`: best, with the waypoints shared on the link and giving way by priority
+  (`LinkConfig(share_waypoint=True)`, `WaypointConfig(give_way=True)`);
 - `orca`: the ORCA baseline, `baselines.make_policy_factory('orca', env)`.
 
 Cells (`--cells`, default: all of the table below). Each keeps its scenario's own defaults
@@ -89,7 +89,7 @@ POLICIES = ("qp", "qp_paper", "qp_yield", "orca")
 POLICY_LEGEND = {"qp": "the QP planner, PlannerConfig.preset('best')",
                  "qp_paper": "the QP planner, PlannerConfig.preset('paper')",
                  "qp_yield": "best with LinkConfig(share_waypoint=True) and "
-                             "RegionConfig(yield_to_priority=True)",
+                             "WaypointConfig(give_way=True)",
                  "orca": "the ORCA baseline"}
 PRESET_POLICY = {"best": "qp", "paper": "qp_paper"}  # the old --presets
 GROUND_MAX_CYCLES = 2500  # 100 s at dt 0.04: the Turtlebots (0.22 m/s) need longer than 40 s
@@ -190,7 +190,7 @@ def make_policies(policy: str, env: Any) -> dict:
 
         config = PlannerConfig.preset("paper" if policy == "qp_paper" else "best")
         if policy == "qp_yield":
-            config = config.replace(regions={"yield_to_priority": True})
+            config = config.replace(waypoints={"give_way": True})
         return dict(planner_policies(env, config))
     if policy == "orca":
         from baselines import make_policy_factory

@@ -21,7 +21,6 @@ from planner.observation import EgoObservation
 from planner.polynomial import TrajectoryBasis
 from planner.prediction import predict_peers
 from planner.safe_region import face_count, path_anchors, safe_polytopes, segment_polytopes
-from planner.yielding import YieldPlanes
 
 
 @dataclass(frozen=True)
@@ -208,39 +207,6 @@ class BufferedRegions(_Hyperplanes):
         return Regions(A, b, static) if slid else None
 
 
-class YieldingRegions:
-    """Another builder's regions with one more face per peer slot: the planes that keep the
-    ego out of the way of peers of higher priority (`planner.yielding`). The 'static' rung
-    re-plans on the other builder's static cells (or its regions) without them."""
-
-    def __init__(self, inner: RegionBuilder, ts: np.ndarray, max_peers: int) -> None:
-        self.inner = inner
-        self.planes = YieldPlanes(ts, max_peers)
-        self.faces = inner.faces + max_peers
-
-    def build(self, ego: EgoObservation, circles: np.ndarray,
-              prev: np.ndarray | None) -> Regions:
-        r = self.inner.build(ego, circles, prev)
-        pad_A, pad_b = self.planes.padding()
-        base = r.static if r.static is not None else r
-        static = Regions(np.concatenate((base.A, pad_A), axis=1),
-                         np.concatenate((base.b, pad_b), axis=1))
-        A, b = self.planes(ego)
-        if not np.isfinite(b).any():
-            return Regions(np.concatenate((r.A, pad_A), axis=1),
-                           np.concatenate((r.b, pad_b), axis=1),
-                           static if r.static is not None else None)
-        A2, b2 = self.planes(ego, retreat=True)
-        retreat = Regions(np.concatenate((base.A, A2), axis=1),
-                          np.concatenate((base.b, b2), axis=1), static)
-        side = Regions(np.concatenate((base.A, A), axis=1), np.concatenate((base.b, b), axis=1),
-                       retreat)
-        if r.static is None:
-            return side
-        return Regions(np.concatenate((r.A, A), axis=1), np.concatenate((r.b, b), axis=1),
-                       side)
-
-
 class RegionRows(Protocol):
     """Regions -> inequality rows (C, l, u) of eq. 20; `num_rows` is fixed."""
 
@@ -288,8 +254,6 @@ def make_regions(config: RegionConfig, basis: TrajectoryBasis, ts: np.ndarray, m
         builder = SweptSegmentRegions(config, basis, ts, max_peers, max_circles)
     else:
         builder = SupportingRegions(config, basis, ts, max_peers, max_circles)
-    if config.yield_to_priority:
-        builder = YieldingRegions(builder, ts, max_peers)
     rows: RegionRows = (ControlPointRegionRows(basis, ts, builder.faces) if on_control_points
                         else SampleRegionRows(basis, ts, builder.faces))
     return builder, rows

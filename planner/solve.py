@@ -165,11 +165,11 @@ class FallbackLadder:
         if first.coeffs is not None:
             return Solution(first.coeffs, "none", (first,), regions)
         attempts: tuple[SolveRecord, ...] = (first,)
-        while regions.static is not None and deadline.for_solve() >= cost:
+        if regions.static is not None and deadline.for_solve() >= cost:
             regions = regions.static
             qp = self.builder.with_rows(qp, ego, regions)
             static, cost = self._timed(qp, prev, deadline)
-            attempts = attempts + (static,)
+            attempts = (first, static)
             if static.coeffs is not None:
                 return Solution(static.coeffs, "static", attempts, regions)
         # observation times are float32, hence the 1e-4 s slack on hold_time
