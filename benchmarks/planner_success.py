@@ -11,8 +11,6 @@ Policies (`--policies`, default all three), every one on the same seeds 0..K-1 (
 
 - `qp`: the decentralized QP planner, `PlannerConfig.preset('best')`;
 - `qp_paper`: the same planner with the paper's method and numbers, `preset('paper')`;
-- `qp_yield`: best, with the waypoints shared on the link and giving way by priority
-  (`LinkConfig(share_waypoint=True)`, `WaypointConfig(give_way=True)`);
 - `orca`: the ORCA baseline, `baselines.make_policy_factory('orca', env)`.
 
 Cells (`--cells`, default: all of the table below). Each keeps its scenario's own defaults
@@ -85,11 +83,9 @@ from common import (  # noqa: E402
     save_results,
 )
 
-POLICIES = ("qp", "qp_paper", "qp_yield", "orca")
+POLICIES = ("qp", "qp_paper", "orca")
 POLICY_LEGEND = {"qp": "the QP planner, PlannerConfig.preset('best')",
                  "qp_paper": "the QP planner, PlannerConfig.preset('paper')",
-                 "qp_yield": "best with LinkConfig(share_waypoint=True) and "
-                             "WaypointConfig(give_way=True)",
                  "orca": "the ORCA baseline"}
 PRESET_POLICY = {"best": "qp", "paper": "qp_paper"}  # the old --presets
 GROUND_MAX_CYCLES = 2500  # 100 s at dt 0.04: the Turtlebots (0.22 m/s) need longer than 40 s
@@ -172,26 +168,20 @@ def cell_env_kwargs(cell: Cell, max_cycles: int | None, ground_max_cycles: int) 
     return kwargs
 
 
-def make_env(cell: Cell, max_cycles: int | None, ground_max_cycles: int,
-             policy: str = "qp"):
-    """The cell's env; `qp_yield` adds the shared waypoints to the cell's link."""
+def make_env(cell: Cell, max_cycles: int | None, ground_max_cycles: int):
     import mrenv
 
-    kwargs = cell_env_kwargs(cell, max_cycles, ground_max_cycles)
-    if policy == "qp_yield":
-        kwargs["link"] = {**kwargs.get("link", {}), "share_waypoint": True}
-    return mrenv.parallel_env(cell.scenario, **kwargs)
+    return mrenv.parallel_env(cell.scenario, **cell_env_kwargs(cell, max_cycles,
+                                                                ground_max_cycles))
 
 
 def make_policies(policy: str, env: Any) -> dict:
-    if policy in ("qp", "qp_paper", "qp_yield"):
+    if policy in ("qp", "qp_paper"):
         from planner import PlannerConfig
         from planner import make_policies as planner_policies
 
-        config = PlannerConfig.preset("paper" if policy == "qp_paper" else "best")
-        if policy == "qp_yield":
-            config = config.replace(waypoints={"give_way": True})
-        return dict(planner_policies(env, config))
+        preset = "best" if policy == "qp" else "paper"
+        return dict(planner_policies(env, PlannerConfig.preset(preset)))
     if policy == "orca":
         from baselines import make_policy_factory
 
@@ -229,7 +219,7 @@ def episode(task: tuple) -> dict:
     t0 = time.perf_counter()
     n = int(cell.kwargs.get("num_robots", 0))
     try:
-        env = make_env(cell, max_cycles, ground_max_cycles, policy)
+        env = make_env(cell, max_cycles, ground_max_cycles)
         n = env.n
         res = mrenv.rollout(env, make_policies(policy, env), seed=seed,
                             on_time_tolerance=tolerance)

@@ -228,7 +228,9 @@ class LinkConfig:
     sender's current waypoint and its priority, the waypoint's stamp plus `PRIORITY_TIE` s
     times the sender's index (lower goes first; distinct for every pair). The observation then
     ends with `priority` (the robot's own) and `peer_waypoints` (one row per peer row: x, y,
-    priority), see `mrenv.observation`. The planner's `RegionConfig.yield_to_priority` uses it.
+    priority), see `mrenv.observation`. The planner decodes it into `PeerStates.waypoints` /
+    `priorities` and `EgoObservation.priority`; no stage of `PlannerConfig.best()` uses it yet
+    (two ways of giving way by priority were measured and not kept: docs/decisions.md).
     """
 
     comm_range: float = math.inf

@@ -132,27 +132,18 @@ class WaypointConfig:
     and an early one holds its schedule). Measured: a 2 s lead bought slack at the crowded
     intersection but broke the doorway's one-at-a-time schedule (4 % against 67 % success).
     Waypoints timed inside the horizon are pinned as equalities (eq. 19, `mode='equality'`) or
-    pulled toward with weight `q_waypoint` (`mode='soft'`).
-
-    `give_way` (ours, needs `LinkConfig(share_waypoint=True)`; without it, no effect): a robot
-    waits `give_way_hold` m short of its current waypoint while a peer of higher priority heads
-    for the same point from another direction (`planner.give_way`)."""
+    pulled toward with weight `q_waypoint` (`mode='soft'`)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0
     target: WaypointTarget = "timed_path"
     catch_up: float = 0.8
     lead: float = 0.5
-    give_way: bool = False
-    give_way_hold: float = 1.2
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, positive=("catch_up", "give_way_hold"),
-                       non_negative=("q_waypoint",))
+        _check_numbers(self, positive=("catch_up",), non_negative=("q_waypoint",))
         check_non_negative("WaypointConfig", "lead", self.lead, finite=False)
-        check(isinstance(self.give_way, bool), "WaypointConfig", "give_way", self.give_way,
-              "True or False")
         check(self.catch_up <= 1.0, "WaypointConfig", "catch_up", self.catch_up,
               "a fraction of the top speed in (0, 1]")
 
@@ -195,9 +186,7 @@ class PerceptionConfig:
     """Lidar to obstacle circles (section IV): clusters split at range jumps over `split_jump`
     and into pieces no longer than `max_cluster_length` (0: no limit), the nearest
     `max_circles` kept. `memory` > 0 keeps circles of the scans of the last `memory` s that
-    the current scan no longer shows (a wall seen edge-on from a doorway returns no ray), and
-    those within `near_gap` m of the robot's disc for `near_memory` s (a robot standing in a door
-    sees its jambs edge-on for seconds; measured: a jamb contact after 0.3 s).
+    the current scan no longer shows (a wall seen edge-on from a doorway returns no ray).
     `bridge_rays`: a cluster goes on across up to that many no-returns between two returns
     within `split_jump` (rays a lidar dropped from a wall; 0: the paper's runs).
     `lost_peers` (ours, `planner.lost_peers`): a peer that stops being heard is followed by
@@ -209,8 +198,6 @@ class PerceptionConfig:
     split_jump: float = 0.3
     max_cluster_length: float = 0.6
     memory: float = 0.3
-    near_memory: float = 3.0
-    near_gap: float = 0.3
     bridge_rays: int = 2
     lost_peers: bool = True
     lost_peer_window: float = 0.3
@@ -218,7 +205,7 @@ class PerceptionConfig:
 
     def __post_init__(self) -> None:
         _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory",
-                                           "near_memory", "near_gap", "lost_peer_coast"),
+                                           "lost_peer_coast"),
                        positive=("lost_peer_window",))
         check(isinstance(self.lost_peers, bool), "PerceptionConfig", "lost_peers",
               self.lost_peers, "True or False")

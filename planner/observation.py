@@ -41,7 +41,7 @@ class PeerStates:
     states as sent, `ages` (K,) how old they are (s), `radii` (K,) the footprints' bounding
     radii (the env sends a circle's diameter as length and width, a box's two sides).
     With `LinkConfig(share_waypoint=True)`: `waypoints` (K, 2) each sender's current waypoint,
-    `priorities` (K,) its priority (lower goes first: `planner.yielding`); else None.
+    `priorities` (K,) its priority (lower goes first; inf in empty slots); else None.
     """
 
     present: np.ndarray

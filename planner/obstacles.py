@@ -31,8 +31,7 @@ def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
 
 
 class CircleMemory:
-    """Circles the scan no longer shows, kept for `memory` s, or `near_memory` s while within
-    `near_gap` of the robot (`PerceptionConfig`).
+    """Circles the scan no longer shows, kept for `memory` s (`PerceptionConfig`).
 
     A remembered circle is seen again, and dropped, when a current circle covers it or a
     current return lies in it: the scan sees that place now, split into other pieces. A wall
@@ -42,7 +41,6 @@ class CircleMemory:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.cfg = config
-        self._near = config.near_memory > config.memory and config.near_gap > 0.0
         self.reset()
 
     def reset(self) -> None:
@@ -58,12 +56,7 @@ class CircleMemory:
         cfg, peers = self.cfg, ego.peers
         now = ego.time - ego.lidar_age  # when this scan was taken
         old, seen = self._kept, self._kept_time
-        age = now - seen
-        keep = age <= cfg.memory + 1e-9
-        if self._near and len(old):
-            gap = np.hypot(old[:, 0] - ego.position[0], old[:, 1] - ego.position[1]) \
-                - old[:, 2] - ego.radius
-            keep |= (age <= cfg.near_memory + 1e-9) & (gap <= cfg.near_gap)
+        keep = now - seen <= cfg.memory + 1e-9
         if keep.any():
             present = peers.present
             unseen(old, circles, returns, peers.positions[present], peers.radii[present], keep)

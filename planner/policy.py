@@ -30,7 +30,6 @@ from mrenv.observation import ObservationLayout
 from planner.bezier import PiecewiseBezier
 from planner.config import PlannerConfig
 from planner.deadline import LATE, Deadline
-from planner.give_way import make_give_way
 from planner.guidance import make_guidance
 from planner.observation import EgoObservation, decode
 from planner.obstacles import LidarObstacles
@@ -142,7 +141,6 @@ class QPPlanner:
         # one component per stage, chosen here once
         self.obstacles = LidarObstacles(cfg.perception, layout.ray_angles, layout.lidar_range)
         self.target = make_target_rule(cfg.waypoints, traj.horizon)
-        self.give_way = make_give_way(cfg.waypoints.give_way, cfg.waypoints.give_way_hold)
         self.deadlock = make_deadlock_rule(cfg.deadlock)
         self.guidance = make_guidance(cfg.guidance, layout.ray_angles, layout.lidar_range)
         self.regions, region_rows = make_regions(cfg.regions, self.basis, self.ts,
@@ -180,8 +178,7 @@ class QPPlanner:
         # the last accepted plan re-expressed from now: warm start, linearisation, fallback
         prev = self.basis.shift(last[1], ego.time - last[0]) if last is not None else None
         ego, circles = self.obstacles(ego)  # ego's peers now include its lost peers
-        target = self.deadlock.aim(
-            ego, self.guidance(ego, self.give_way(ego, self.target(ego)), circles), circles)
+        target = self.deadlock.aim(ego, self.guidance(ego, self.target(ego), circles), circles)
         regions = self.regions.build(ego, circles, prev)
         qp = self.builder.build(ego, target, circles, regions, prev, last)
         solution = self.ladder.solve(qp, ego, regions, prev,

@@ -827,3 +827,26 @@ def test_static_rung_when_the_sliding_regions_are_infeasible(
     # no sliding plane (no peer): no static rung, the ladder goes on as before
     still = make_obs(layout, time=0.04, pos=(0.04, 0.0), vel=(1.0, 0.0))
     assert planner.regions.build(decode(still, layout), np.zeros((0, 3)), None).static is None
+
+
+def test_shared_waypoints_and_priorities_are_decoded() -> None:
+    """`LinkConfig(share_waypoint=True)`: the planner reads each peer row's waypoint and
+    priority and its own priority; distinct priorities give one order for every pair. Without
+    it the fields are None."""
+    env = mrenv.parallel_env("doorway", num_robots=4, link={"share_waypoint": True})
+    obs, _ = env.reset(seed=0)
+    targets = env.tasks.target()
+    for i, agent in enumerate(env.possible_agents):
+        ego = decode(obs[agent], env.layout)
+        assert ego.priority == pytest.approx(targets[i, 2] + 1e-4 * i, abs=1e-5)
+        present = ego.peers.present
+        assert present.sum() == 3 and np.isinf(ego.peers.priorities[~present]).all()
+        for k in np.flatnonzero(present):
+            j = int(np.argmin(np.hypot(*(env.pos - ego.peers.positions[k]).T)))
+            np.testing.assert_allclose(ego.peers.waypoints[k], targets[j, :2], atol=1e-6)
+            assert ego.peers.priorities[k] == pytest.approx(targets[j, 2] + 1e-4 * j, abs=1e-5)
+        assert len({ego.priority, *ego.peers.priorities[present].tolist()}) == 4
+    plain = mrenv.parallel_env("doorway", num_robots=4)
+    obs, _ = plain.reset(seed=0)
+    ego = decode(obs["robot_0"], plain.layout)
+    assert ego.priority is None and ego.peers.waypoints is None and ego.peers.priorities is None
