@@ -9,6 +9,7 @@ only its own robot's observation. `make_policy_factory(name, env)` builds one pe
 | `orca` | `ORCAPolicy`: ORCA through pyrvo (RVO2), peers from the link, obstacles from lidar |
 | `ppo` | `SB3Policy` with the committed checkpoint for the env's scenario and robot count |
 | `mappo` | `MappoPolicy`: the committed MAPPO actor (one for every scenario and team size) |
+| `mappo_shield` | the same actor behind an ORCA safety layer (`MappoPolicy(shield=True)`) |
 | `random` | `mrenv.RandomPolicy`: uniform random actions |
 | `qp` | the decentralized QP planner (`planner.make_policies`) |
 """
@@ -20,7 +21,7 @@ from typing import Any
 from baselines.features import EgoFeatures
 from baselines.goal_seeking import GoalSeekingPolicy
 
-POLICY_NAMES = ("goal_seeking", "orca", "ppo", "mappo", "random", "qp")
+POLICY_NAMES = ("goal_seeking", "orca", "ppo", "mappo", "mappo_shield", "random", "qp")
 
 
 def __getattr__(name: str) -> Any:
@@ -58,10 +59,10 @@ def make_policy_factory(name: str, env: Any, **options: Any) -> dict[str, Any]:
         from baselines.sb3.policy import make_sb3_policies
 
         return make_sb3_policies(env, **options)
-    if name == "mappo":
+    if name in ("mappo", "mappo_shield"):
         from baselines.mappo.policy import make_mappo_policies
 
-        return make_mappo_policies(env, **options)
+        return make_mappo_policies(env, shield=name == "mappo_shield", **options)
     if name == "random":
         from mrenv.rollout import RandomPolicy
 

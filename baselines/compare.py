@@ -47,7 +47,7 @@ PERCENT = ("success_rate", "timeout_rate", "on_time_rate")
 """Rates the table shows in per cent."""
 LABELS = {
     "qp": "QP planner (best)", "qp_paper": "QP planner (paper)", "ppo": "PPO (SB3)",
-    "mappo": "MAPPO (BenchMARL)",
+    "mappo": "MAPPO (BenchMARL)", "mappo_shield": "MAPPO + ORCA shield",
     "orca": "ORCA (RVO2)", "goal_seeking": "goal seeking", "random": "random",
 }
 

@@ -134,6 +134,24 @@ class EgoFeatures:
         return out[0] if single else out.reshape(*obs.shape[:-1], self.size)
 
     # --- action ---------------------------------------------------------------------------
+    def command_velocity(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
+        """The world-frame velocity one robot's policy action commands (velocity actions): a
+        holonomic robot's `action * max_speed` turned to the world frame, a differential-drive
+        robot's forward speed along its heading."""
+        if self.action_mode != "velocity":
+            raise ValueError("command_velocity needs action_mode='velocity'; this policy "
+                             f"outputs {self.action_mode!r} actions")
+        act = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        f = self.layout.unpack(np.asarray(obs, dtype=np.float64))
+        c, s = f["heading"]
+        vmax = f["limits"][LIMIT_COLS["max_speed"]]
+        if f["limits"][LIMIT_COLS["is_diff_drive"]] > 0.5:
+            return np.array([c, s]) * act[0] * vmax
+        if not self.rotate_actions:
+            c, s = 1.0, 0.0
+        a = act / max(float(np.hypot(*act)), 1.0)
+        return np.array([c * a[0] - s * a[1], s * a[0] + c * a[1]]) * vmax
+
     def to_env_action(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         """Policy action(s) -> env action(s): heading frame -> world frame for holonomic rows."""
         act = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)

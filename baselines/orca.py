@@ -88,13 +88,17 @@ class ORCAPolicy:
         rng = np.random.default_rng(seed)
         self.offset = self.bias + (rng.uniform(-self.jitter, self.jitter) if self.jitter else 0.0)
 
-    def new_velocity(self, observation: np.ndarray) -> tuple[np.ndarray, dict]:
-        """ORCA's velocity for this robot (world frame) and the decoded fields."""
+    def new_velocity(self, observation: np.ndarray, preferred: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, dict]:
+        """ORCA's velocity for this robot (world frame) and the decoded fields. `preferred`
+        (world frame) replaces the goal-seeking preferred velocity (a shield for another
+        policy's command, `baselines.mappo.policy.MappoPolicy(shield=True)`)."""
         f = self.layout.unpack(np.asarray(observation, dtype=np.float64))
         pos, vel = f["position"], f["velocity"]
         vmax = f["limits"][LIMIT_COLS["max_speed"]]
         radius = float(f["body"][BODY_COLS["radius"]]) + self.margin
-        v_pref = self.seeker.desired_velocity(f)
+        v_pref = self.seeker.desired_velocity(f) if preferred is None else \
+            np.asarray(preferred, dtype=np.float64)
         c, s = math.cos(-self.offset), math.sin(-self.offset)  # rotate to the right
         v_pref = np.array([c * v_pref[0] - s * v_pref[1], s * v_pref[0] + c * v_pref[1]])
 

@@ -111,10 +111,15 @@ def load_checkpoint(folder: str | Path = CHECKPOINT) -> MappoActor:
 
 
 class MappoPolicy:
-    """The MAPPO actor driving one robot from its own observation (deterministic)."""
+    """The MAPPO actor driving one robot from its own observation (deterministic).
+
+    `shield=True` (policy `mappo_shield`): the actor's velocity command becomes ORCA's
+    preferred velocity (`baselines.orca.ORCAPolicy`, the same peers and lidar circles), and
+    the robot steers toward ORCA's velocity instead: a run-time safety layer the actor was
+    not trained with, reported beside the raw actor, not in its place."""
 
     def __init__(self, agent: str, actor: MappoActor | str | Path,
-                 layout: ObservationLayout) -> None:
+                 layout: ObservationLayout, shield: bool = False, dt: float = 0.04) -> None:
         self.agent = agent
         self.actor = actor if isinstance(actor, MappoActor) else load_checkpoint(actor)
         self.features = EgoFeatures(layout, **self.actor.features_config)
@@ -124,18 +129,33 @@ class MappoPolicy:
                 f"env's layout gives {self.features.size} (num_rays={layout.num_rays}, "
                 f"max_peers={layout.max_peers}, num_waypoints={layout.num_waypoints}); use the "
                 "default lidar / link / waypoint settings it was trained with")
+        self.shield = None
+        if shield:
+            from baselines.orca import ORCAPolicy
+
+            self.shield = ORCAPolicy(layout, dt=dt)
 
     def reset(self, seed: int | None = None) -> None:
-        """Stateless (deterministic); nothing to reset."""
+        """The actor is stateless (deterministic); the shield draws its per-episode bias."""
+        if self.shield is not None:
+            self.shield.reset(seed)
 
     def act(self, observation: np.ndarray) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
-        return self.features.to_env_action(obs, self.actor.action(self.features(obs)))
+        action = self.actor.action(self.features(obs))
+        if self.shield is None:
+            return self.features.to_env_action(obs, action)
+        from baselines.goal_seeking import velocity_action
+
+        v_safe, f = self.shield.new_velocity(obs, self.features.command_velocity(obs, action))
+        sh = self.shield
+        return velocity_action(v_safe, f, max(sh.tau, sh.dt), sh.k_turn)
 
 
-def make_mappo_policies(env: Any, checkpoint: str | Path | None = None
-                        ) -> dict[str, MappoPolicy]:
+def make_mappo_policies(env: Any, checkpoint: str | Path | None = None,
+                        shield: bool = False) -> dict[str, MappoPolicy]:
     """One MappoPolicy per agent of `env`, all sharing the actor of `checkpoint` (default: the
-    committed one)."""
+    committed one); `shield=True`: each behind an ORCA safety layer."""
     actor = load_checkpoint(CHECKPOINT if checkpoint is None else checkpoint)
-    return {a: MappoPolicy(a, actor, env.layout) for a in env.possible_agents}
+    return {a: MappoPolicy(a, actor, env.layout, shield=shield, dt=env.config.dt)
+            for a in env.possible_agents}

@@ -170,3 +170,55 @@ def test_compare_runs_mappo():
     row = run_job(Job("mappo", "intersection", 2, 0, {"max_cycles": 40}))
     assert row["policy"] == "mappo" and 0.0 <= row["success_rate"] <= 1.0
     assert row["decision_time_ms"] > 0.0
+
+
+def test_command_velocity_is_the_actions_world_velocity():
+    """Holonomic: the action in the heading frame times max_speed (norm at most 1); a
+    differential-drive robot: its forward speed along its heading."""
+    from baselines.features import EgoFeatures
+    from mrenv.observation import LIMIT_COLS
+
+    env = mrenv.parallel_env("intersection", num_robots=2)
+    obs, _ = env.reset(seed=0)
+    feats = EgoFeatures(env.layout, action_mode="velocity")
+    o = obs["robot_0"]
+    f = env.layout.unpack(o)
+    c, s = f["heading"]
+    vmax = f["limits"][LIMIT_COLS["max_speed"]]
+    np.testing.assert_allclose(feats.command_velocity(o, [0.5, 0.0]),
+                               np.array([c, s]) * 0.5 * vmax, rtol=1e-6)
+    np.testing.assert_allclose(feats.command_velocity(o, [0.0, 2.0]),
+                               np.array([-s, c]) * vmax, rtol=1e-6)  # clipped to norm 1
+    with pytest.raises(ValueError, match="action_mode"):
+        EgoFeatures(env.layout).command_velocity(o, [0.5, 0.0])
+    ground = mrenv.parallel_env("intersection", num_robots=2, robot="turtlebot3_burger")
+    g, _ = ground.reset(seed=0)
+    fg = ground.layout.unpack(g["robot_0"])
+    vg = fg["limits"][LIMIT_COLS["max_speed"]]
+    np.testing.assert_allclose(
+        EgoFeatures(ground.layout, action_mode="velocity").command_velocity(g["robot_0"],
+                                                                            [1.0, 0.3]),
+        np.asarray(fg["heading"]) * vg, rtol=1e-6)
+
+
+def test_the_shield_passes_a_free_command_and_keeps_robots_apart():
+    """Alone, the shielded robot steers for the actor's command (ORCA with nothing to avoid
+    keeps the preferred velocity, turned by its small bias); in a crowd, MAPPO + ORCA on the
+    intersection with 8 robots has no robot-robot contact in 400 steps."""
+    env = mrenv.parallel_env("intersection", num_robots=1)
+    obs, _ = env.reset(seed=0)
+    raw, = make_policy_factory("mappo", env).values()
+    shielded, = make_policy_factory("mappo_shield", env).values()
+    o = obs["robot_0"]
+    command = raw.features.command_velocity(o, raw.actor.action(raw.features(o)))
+    v, _ = shielded.shield.new_velocity(o, command)
+    b = shielded.shield.offset
+    turned = np.array([np.cos(b) * command[0] + np.sin(b) * command[1],
+                       -np.sin(b) * command[0] + np.cos(b) * command[1]])
+    np.testing.assert_allclose(v, turned, atol=1e-4)
+    x = shielded.act(o)
+    assert x.shape == (2,) and x.dtype == np.float32 and np.all(np.abs(x) <= 1.0)
+
+    crowd = mrenv.parallel_env("intersection", num_robots=8, max_cycles=400)
+    result = mrenv.rollout(crowd, make_policy_factory("mappo_shield", crowd), seed=1)
+    assert result.robot_collisions == 0
