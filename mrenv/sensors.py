@@ -222,6 +222,7 @@ class PeerLink:
         # receiver, sender: px py vx vy ax ay t_sent (and wx wy priority when shared)
         self.msg = np.zeros((n, n, self._width))
         self.have = np.zeros((n, n), dtype=bool)
+        self._intent: np.ndarray | None = None  # the last update's (wx, wy, priority) rows
 
     def update(
         self,
@@ -279,8 +280,10 @@ class PeerLink:
     def rows_and_waypoints(self, time: float, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`rows` and, aligned with them, the (N, max_peers, 3) `peer_waypoints` rows (the
         senders' shared waypoints and priorities; zero where a row is empty)."""
+        if not self.share:
+            raise RuntimeError("rows_and_waypoints needs LinkConfig(share_waypoint=True)")
         peers, waypoints = self._rows(time, pos, False, True)
-        assert waypoints is not None
+        assert waypoints is not None  # the numpy path always fills them
         return peers, waypoints
 
     def _rows(self, time: float, pos: np.ndarray, compiled: bool,

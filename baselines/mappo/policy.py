@@ -19,14 +19,18 @@ import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
 from baselines.features import EgoFeatures
+from baselines.goal_seeking import velocity_action
 from baselines.sb3.policy import _ACT, read_actor
 from mrenv.observation import ObservationLayout
+
+if TYPE_CHECKING:
+    from baselines.orca import ORCAPolicy
 
 CHECKPOINT = Path(__file__).with_name("checkpoints") / "mixed"
 """The committed checkpoint folder."""
@@ -129,9 +133,9 @@ class MappoPolicy:
                 f"env's layout gives {self.features.size} (num_rays={layout.num_rays}, "
                 f"max_peers={layout.max_peers}, num_waypoints={layout.num_waypoints}); use the "
                 "default lidar / link / waypoint settings it was trained with")
-        self.shield = None
+        self.shield: ORCAPolicy | None = None
         if shield:
-            from baselines.orca import ORCAPolicy
+            from baselines.orca import ORCAPolicy  # pyrvo, only when shielded
 
             self.shield = ORCAPolicy(layout, dt=dt)
 
@@ -143,12 +147,10 @@ class MappoPolicy:
     def act(self, observation: np.ndarray) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
         action = self.actor.action(self.features(obs))
-        if self.shield is None:
-            return self.features.to_env_action(obs, action)
-        from baselines.goal_seeking import velocity_action
-
-        v_safe, f = self.shield.new_velocity(obs, self.features.command_velocity(obs, action))
         sh = self.shield
+        if sh is None:
+            return self.features.to_env_action(obs, action)
+        v_safe, f = sh.new_velocity(obs, self.features.command_velocity(obs, action))
         return velocity_action(v_safe, f, max(sh.tau, sh.dt), sh.k_turn)
 
 
