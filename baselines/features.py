@@ -141,16 +141,27 @@ class EgoFeatures:
         if self.action_mode != "velocity":
             raise ValueError("command_velocity needs action_mode='velocity'; this policy "
                              f"outputs {self.action_mode!r} actions")
-        act = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
-        f = self.layout.unpack(np.asarray(obs, dtype=np.float64))
-        c, s = f["heading"]
-        vmax = f["limits"][LIMIT_COLS["max_speed"]]
-        if f["limits"][LIMIT_COLS["is_diff_drive"]] > 0.5:
-            return np.array([c, s]) * act[0] * vmax
+        act = np.clip(np.asarray(action, dtype=np.float64).reshape(1, 2), -1.0, 1.0)
+        f, world, holo = self._world_frame(np.asarray(obs, dtype=np.float64)[None], act)
+        vmax = f["limits"][0, LIMIT_COLS["max_speed"]]
+        if holo[0]:
+            return world[0] * vmax
+        return f["heading"][0] * act[0, 0] * vmax
+
+    def _world_frame(self, o: np.ndarray, a: np.ndarray
+                     ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+        """Rows `a` (B, 2) of clipped actions on observations `o` (B, D): the decoded fields,
+        the actions turned from the heading frame to the world frame (holonomic rows clipped to
+        norm 1) and which rows are holonomic."""
+        f = self.layout.unpack(o)
+        c, s = f["heading"][:, 0], f["heading"][:, 1]
         if not self.rotate_actions:
-            c, s = 1.0, 0.0
-        a = act / max(float(np.hypot(*act)), 1.0)
-        return np.array([c * a[0] - s * a[1], s * a[0] + c * a[1]]) * vmax
+            c, s = np.ones_like(c), np.zeros_like(s)
+        holo = f["limits"][:, LIMIT_COLS["is_diff_drive"]] < 0.5
+        norm = np.hypot(a[:, 0], a[:, 1])
+        scale = np.where(holo, 1.0 / np.maximum(norm, 1.0), 1.0)
+        ax, ay = a[:, 0] * scale, a[:, 1] * scale
+        return f, np.column_stack((c * ax - s * ay, s * ax + c * ay)), holo
 
     def to_env_action(self, obs: np.ndarray, action: np.ndarray) -> np.ndarray:
         """Policy action(s) -> env action(s): heading frame -> world frame for holonomic rows."""
@@ -161,15 +172,7 @@ class EgoFeatures:
         single = act.ndim == 1
         a = act[None] if single else act.reshape(-1, 2)
         o = obs[None] if single else obs.reshape(-1, obs.shape[-1])
-        f = self.layout.unpack(o)
-        c, s = f["heading"][:, 0], f["heading"][:, 1]
-        if not self.rotate_actions:
-            c, s = np.ones_like(c), np.zeros_like(s)
-        holo = f["limits"][:, LIMIT_COLS["is_diff_drive"]] < 0.5
-        norm = np.hypot(a[:, 0], a[:, 1])
-        scale = np.where(holo, 1.0 / np.maximum(norm, 1.0), 1.0)
-        ax, ay = a[:, 0] * scale, a[:, 1] * scale
-        world = np.column_stack((c * ax - s * ay, s * ax + c * ay))
+        f, world, holo = self._world_frame(o, a)
         if self.action_mode == "velocity":
             limits = f["limits"]
             vmax = limits[:, LIMIT_COLS["max_speed"]]

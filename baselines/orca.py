@@ -134,6 +134,7 @@ class ORCAPolicy:
         sim.do_step()
         return np.array(sim.get_agent_velocity(0).to_tuple(), dtype=np.float64), f
 
-    def act(self, observation: np.ndarray) -> np.ndarray:
-        v_new, f = self.new_velocity(observation)
+    def act(self, observation: np.ndarray, preferred: np.ndarray | None = None) -> np.ndarray:
+        """The env action toward ORCA's velocity (`preferred`: as in `new_velocity`)."""
+        v_new, f = self.new_velocity(observation, preferred)
         return velocity_action(v_new, f, max(self.tau, self.dt), self.k_turn)

@@ -778,8 +778,10 @@ class MultiRobotEnv(ParallelEnv):
                                                      circles, so, co, self.np_random,
                                                      self_id=idx)
             self.scan_time = self.time
+        # the shared waypoints: the current ones (`_target`), as sent and as the robot's own
+        self._shared = priorities(self._target) if self.link.share else None
         self.link.update(self.time, self.pos, self.vel, self.acc, self.active, self.np_random,
-                         priorities(self.tasks.target()) if self.link.share else None)
+                         self._shared)
 
     def _waypoint_base(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`tasks.upcoming(0.0, K)` (x, y, stamp, valid; zero rows invalid), its valid mask and
@@ -797,11 +799,20 @@ class MultiRobotEnv(ParallelEnv):
         np.subtract(stamp, self.time, out=out[..., 2], where=valid)  # invalid rows stay 0
         return out
 
+    def _peer_rows(self, compiled: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """The (N, K * 11) peer rows and, with shared waypoints, their (N, K, 3) rows."""
+        if self.link.share:
+            peers, shared = self.link.rows_and_waypoints(self.time, self.pos)
+        else:
+            peers, shared = self.link.rows(self.time, self.pos, compiled=compiled), None
+        return peers.reshape(self.n, -1), shared
+
     def _put_shared(self, o: np.ndarray, peer_waypoints: np.ndarray) -> None:
         """Write `priority` and `peer_waypoints` (`LinkConfig.share_waypoint`) into the rows
         `o`, clipped to the observation's bounds."""
         sl, n = self.layout.slices, self.n
-        for name, value in (("priority", priorities(self.tasks.target())[:, 2:3]),
+        assert self._shared is not None  # set by `_sense` whenever the link shares
+        for name, value in (("priority", self._shared[:, 2:3]),
                             ("peer_waypoints", peer_waypoints.reshape(n, -1))):
             s = sl[name]
             o[:, s] = np.clip(value, self._obs_low[s], self._obs_high[s])
@@ -814,17 +825,13 @@ class MultiRobotEnv(ParallelEnv):
             o32 = np.empty((n, self.layout.size), dtype=np.float32)
             link = self.link
             now = link._now if link.ideal and not link.share else None
+            shared = None
             if now is not None and now[1] is self.pos and now[2] is self.vel \
                     and now[3] is self.acc:  # the ideal link's rows, inside the same loop
                 peers, active, sending, peer_age = self._peer_shape, now[4], now[5], \
                     self.time - now[0]
-            elif link.share:
-                peers, shared = link.rows_and_waypoints(self.time, self.pos)
-                peers = peers.reshape(n, -1)
-                active = sending = self.active
-                peer_age = 0.0
             else:
-                peers = link.rows(self.time, self.pos).reshape(n, -1)
+                peers, shared = self._peer_rows(compiled=True)
                 active = sending = self.active
                 peer_age = 0.0
             kern.observation_rows(self._obs_template, self.time, self.pos, self.vel, self.acc,
@@ -833,7 +840,7 @@ class MultiRobotEnv(ParallelEnv):
                                   self.time - self.scan_time, peers, peers is self._peer_shape,
                                   active, sending, self._extent, self._is_box, peer_age,
                                   self._obs_low, self._obs_high, o32)
-            if link.share:
+            if shared is not None:
                 self._put_shared(o32, shared)
             return self._keyed(idx, o32)
         lay, sl = self.layout, self.layout.slices
@@ -849,13 +856,9 @@ class MultiRobotEnv(ParallelEnv):
         o[:, sl["waypoints"]] = self.tasks.upcoming(self.time, lay.num_waypoints).reshape(n, -1)
         o[:, sl["lidar"]] = self.scan
         o[:, sl["lidar_age"]] = self.time - self.scan_time
-        if self.link.share:
-            peers, shared = self.link.rows_and_waypoints(self.time, self.pos)
-            o[:, sl["peers"]] = peers.reshape(n, -1)
+        o[:, sl["peers"]], shared = self._peer_rows(compiled=False)
+        if shared is not None:
             self._put_shared(o, shared)
-        else:
-            o[:, sl["peers"]] = self.link.rows(self.time, self.pos,
-                                               compiled=False).reshape(n, -1)
         # inside the observation space by construction, up to the link noise's Gaussian tails
         # and a robot pushed through a wall
         np.maximum(o, self._obs_low, out=o)

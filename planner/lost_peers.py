@@ -156,8 +156,10 @@ class LostPeerTracker:
         have = peers.present
         t, cfg = ego.time, self.cfg
         last, self._heard = self._heard, (t, peers)
+        now = None  # the heard peers brought to now, computed once and only when needed
         if last is not None and peers.count < last[1].count:  # a peer gone (or more left the slots)
-            self._note_lost(t, *_heard_now(peers), *last)
+            now = _heard_now(peers)
+            self._note_lost(t, *now, *last)
         new_scan = scan_time > self._last_scan + 1e-9  # the lidar may be slower
         self._last_scan = max(self._last_scan, scan_time)
         if len(circles) and (new_scan or self._tracks):
@@ -165,7 +167,7 @@ class LostPeerTracker:
         if not self._tracks:
             self.num_tracked = 0
             return ego, circles
-        heard, heard_r = _heard_now(peers)
+        heard, heard_r = now if now is not None else _heard_now(peers)
         # a lost peer no cluster continued at once left the episode (its body left the physics)
         self._tracks = [tr for tr in self._tracks
                         if (tr.confirmed or (tr.from_lidar and not tr.static))

@@ -25,7 +25,6 @@ import numpy as np
 import yaml
 
 from baselines.features import EgoFeatures
-from baselines.goal_seeking import velocity_action
 from baselines.sb3.policy import _ACT, read_actor
 from mrenv.observation import ObservationLayout
 
@@ -147,11 +146,9 @@ class MappoPolicy:
     def act(self, observation: np.ndarray) -> np.ndarray:
         obs = np.asarray(observation, dtype=np.float32)
         action = self.actor.action(self.features(obs))
-        sh = self.shield
-        if sh is None:
+        if self.shield is None:
             return self.features.to_env_action(obs, action)
-        v_safe, f = sh.new_velocity(obs, self.features.command_velocity(obs, action))
-        return velocity_action(v_safe, f, max(sh.tau, sh.dt), sh.k_turn)
+        return self.shield.act(obs, self.features.command_velocity(obs, action))
 
 
 def make_mappo_policies(env: Any, checkpoint: str | Path | None = None,
