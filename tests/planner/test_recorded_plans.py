@@ -2,11 +2,13 @@
 became a pipeline of stages).
 
 Each case drives a different set of components (bases, region builders, waypoint terms, solvers,
-fallbacks, trackers, the deadlock rule). Cases on daqp must match bit for bit. proxsuite is
-reproducible only to its tolerance (see the recorder; measured up to 6e-7 between processes), so
-its cases must match to 1e-5 in plans and actions and exactly in fallbacks and trackers; a failed
+fallbacks, trackers, the deadlock rule). Cases on daqp must match to 1e-6 in plans and actions
+and exactly in statuses, fallbacks and trackers: on the CPU they were recorded on (Intel Xeon)
+they match bit for bit, on an AMD EPYC the last bits differ (the compiled loops and OpenBLAS take
+other vector paths), by up to 1e-11 in plans and 5e-7 in `paper_holonomic_daqp`, which walks
+the whole fallback ladder (measured 2026-12-24). proxsuite is reproducible only to its tolerance
+(see the recorder; measured up to 6e-7 between processes), so its cases must match to 1e-5 in plans and actions and exactly in fallbacks and trackers; a failed
 QP may be reported as infeasible in one run and as hitting the iteration limit in the other.
-`paper_holonomic_daqp` walks the whole fallback ladder bit for bit.
 
 The daqp cases' coefficients were replayed again on their recorded observations when parts of
 the cycle became compiled loops (`planner.kernels`), each time with their actions and stats
@@ -47,8 +49,9 @@ def test_plans_match_the_recording(name: str, recording: dict[str, np.ndarray]) 
     want = {k: recording[f"{name}/{k}"] for k in ("coeffs", "actions", "stats")}
     got = {k: got[f"{name}/{k}"] for k in want}
     if not on_proxsuite(name):  # NaN where a robot had left
-        for key in want:
-            np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+        for key in ("coeffs", "actions"):
+            np.testing.assert_allclose(got[key], want[key], rtol=0, atol=1e-6, err_msg=key)
+        np.testing.assert_array_equal(got["stats"], want["stats"])
         return
     np.testing.assert_allclose(got["coeffs"], want["coeffs"], rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(got["actions"], want["actions"], rtol=0, atol=1e-5)
