@@ -192,7 +192,9 @@ class PerceptionConfig:
     `lost_peers` (ours, `planner.lost_peers`): a peer that stops being heard is followed by
     lidar and still planned against as a peer, its velocity from the centres of the last
     `lost_peer_window` s, until it is heard again or `lost_peer_coast` s pass without a
-    cluster to continue it."""
+    cluster to continue it. `wall_end_memory` > 0 (ours, `planner.wall_ends`): the ends of
+    walls the scan showed are kept as small circles for up to that many s, at most
+    `max_wall_ends` of them, until a ray shows them gone (a jamb seen edge-on)."""
 
     max_circles: int = 12
     split_jump: float = 0.3
@@ -202,14 +204,16 @@ class PerceptionConfig:
     lost_peers: bool = True
     lost_peer_window: float = 0.3
     lost_peer_coast: float = 0.5
+    wall_end_memory: float = 60.0
+    max_wall_ends: int = 16
 
     def __post_init__(self) -> None:
         _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory",
-                                           "lost_peer_coast"),
+                                           "lost_peer_coast", "wall_end_memory"),
                        positive=("lost_peer_window",))
         check(isinstance(self.lost_peers, bool), "PerceptionConfig", "lost_peers",
               self.lost_peers, "True or False")
-        for name in ("max_circles", "bridge_rays"):
+        for name in ("max_circles", "bridge_rays", "max_wall_ends"):
             value = getattr(self, name)
             check(isinstance(value, int) and not isinstance(value, bool) and value >= 0,
                   "PerceptionConfig", name, value, "an int >= 0")
@@ -359,7 +363,7 @@ _PAPER: dict[str, dict[str, Any]] = {
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
                 "obstacle_normals": "position", "overlap_margin": 1e-3},
     "perception": {"split_jump": 1e9, "max_cluster_length": 0.0, "memory": 0.0,
-                   "bridge_rays": 0, "lost_peers": False},
+                   "bridge_rays": 0, "lost_peers": False, "wall_end_memory": 0.0},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
     "deadlock": {"rule": "none"},
@@ -407,10 +411,10 @@ class PlannerConfig:
     @classmethod
     def preset(cls, name: str) -> PlannerConfig:
         """'best' (our options beyond the paper: reciprocal buffered regions, lidar clusters
-        split at range jumps and into short pieces, obstacles also as hyperplanes, the octagon
-        speed limit, soft waypoints, the previous plan followed only while still safe, the
-        right-hand rule against deadlocks, the initial acceleration from the previous plan, daqp
-        with row selection) or 'paper' (see `paper`)."""
+        split at range jumps and into short pieces, wall ends remembered, obstacles also as
+        hyperplanes, the octagon speed limit, soft waypoints, the previous plan followed only
+        while still safe, the right-hand rule against deadlocks, the initial acceleration from
+        the previous plan, daqp with row selection) or 'paper' (see `paper`)."""
         if name == "best":
             return cls()
         if name == "paper":

@@ -526,3 +526,177 @@ def disc_centres(P, first, stop, origin, radius, steps, center, rms, chord):  # 
             e = math.hypot(P[i, 0] - center[k, 0], P[i, 1] - center[k, 1]) - radius
             sq += e * e
         rms[k] = math.sqrt(sq / n)
+
+
+@numba.njit(i8(R2, R1, RI1, RI1, RI1, RB1, RB1, R1, f8, b1, f8, W2, W2, W1, W1), **_JIT)
+def occluding_ends(P, ranges, pos, first, stop, fitted, hit, scan_ranges, ray_step, full_circle,
+                   stub, point, direction, length, radius):  # pragma: no cover - compiled
+    """The occluding ends of the clusters (`wall_ends.occluding_ends`) into `point` (E, 2),
+    `direction`, `length`, `radius` (E,); returns how many. `pos[i]`: the sorted ray index of
+    point i; `hit`, `scan_ranges`: every ray of the scan, sorted by angle."""
+    n = hit.shape[0]
+    m = 0
+    for k in range(first.shape[0]):
+        i0, i1 = first[k], stop[k]
+        if fitted[k] or i1 - i0 < 2:
+            continue
+        for side in range(2):
+            i = i0 if side == 0 else i1 - 1
+            inward = 1 if side == 0 else -1
+            j = pos[i] - inward  # the ray beside the end, outside the cluster
+            if j < 0 or j >= n:
+                if not full_circle:
+                    continue
+                j = j % n
+            if hit[j] and scan_ranges[j] <= ranges[i]:
+                continue  # something nearer hides the rest: not where the object ends
+            far = i + inward
+            ii = far + inward
+            while i0 <= ii < i1 and math.hypot(P[ii, 0] - P[i, 0], P[ii, 1] - P[i, 1]) <= stub:
+                far = ii
+                ii += inward
+            dx, dy = P[far, 0] - P[i, 0], P[far, 1] - P[i, 1]
+            d = math.hypot(dx, dy)
+            if d < TINY:
+                continue
+            point[m, 0], point[m, 1] = P[i, 0], P[i, 1]
+            direction[m, 0], direction[m, 1] = dx / d, dy / d
+            length[m] = min(d, stub)
+            radius[m] = 0.5 * ray_step * ranges[i]
+            m += 1
+    return m
+
+
+@numba.njit(nt.void(R2, R2, R1, R1, R1, R2, R2, R2, R2, R1, R2, R1, f8, f8, WB1, WB1), **_JIT)
+def ends_unseen(point, direction, length, radius, origin, ray_ends, circles, returns, pc, pr,
+                new_point, new_radius, start, tol, keep, shown):  # pragma: no cover - compiled
+    """For each remembered wall end (`wall_ends.WallEndMemory`) with keep[e]: clear keep[e]
+    when a new end (`new_point`, `new_radius`) overlaps it (it replaces it), a peer disc
+    overlaps it, or a current ray (`origin` to `ray_ends`) crosses its stub (from `start`
+    beyond the circle to `length` from the end, along `direction`) more than `tol` before its
+    own end; set shown[e]
+    when a current circle covers it or a current return lies in it (the scan sees it)."""
+    ox, oy = origin[0], origin[1]
+    for e in range(point.shape[0]):
+        shown[e] = False
+        s0 = radius[e] + start  # the stub starts beyond the circle
+        if not keep[e]:
+            continue
+        x, y, r = point[e, 0], point[e, 1], radius[e]
+        for c in range(new_point.shape[0]):
+            if math.hypot(x - new_point[c, 0], y - new_point[c, 1]) <= r + new_radius[c]:
+                keep[e] = False
+                break
+        if not keep[e]:
+            continue
+        for j in range(pc.shape[0]):
+            if math.hypot(x - pc[j, 0], y - pc[j, 1]) < pr[j] + r:
+                keep[e] = False
+                break
+        if not keep[e]:
+            continue
+        if length[e] > s0:
+            ux, uy = direction[e, 0], direction[e, 1]
+            ax, ay = x + s0 * ux, y + s0 * uy
+            ex, ey = (length[e] - s0) * ux, (length[e] - s0) * uy
+            for q in range(ray_ends.shape[0]):
+                dx, dy = ray_ends[q, 0] - ox, ray_ends[q, 1] - oy
+                den = dx * ey - dy * ex
+                if abs(den) < TINY:
+                    continue
+                wx, wy = ax - ox, ay - oy
+                t = (wx * ey - wy * ex) / den  # along the ray
+                s = (wx * dy - wy * dx) / den  # along the stub
+                if 0.0 <= s <= 1.0 and 0.0 <= t <= 1.0 and (1.0 - t) * math.hypot(dx, dy) > tol:
+                    keep[e] = False
+                    break
+            if not keep[e]:
+                continue
+        for c in range(circles.shape[0]):
+            if math.hypot(x - circles[c, 0], y - circles[c, 1]) + r <= circles[c, 2]:
+                shown[e] = True
+                break
+        if shown[e]:
+            continue
+        for q in range(returns.shape[0]):
+            if math.hypot(x - returns[q, 0], y - returns[q, 1]) <= r:
+                shown[e] = True
+                break
+
+
+@numba.njit(nt.UniTuple(i8, 2)(R2, i8, R2, R1, RI1, RI1, RI1, RB1, R1, R1, f8, R1, f8, f8, b1,
+                               f8, R2, R1, f8, R2, f8, f8, R1, f8, f8, W2, W2), **_JIT)
+def wall_end_step(state, n_old, P, ranges, pos, first, stop, fitted, lidar, angles, heading,
+                  origin, max_range, ray_step, full_circle, stub, pc, pr, peer_margin, circles,
+                  now, memory, position, start, tol, out_state,
+                  out_circles):  # pragma: no cover - compiled
+    """One scan into the wall-end memory (`wall_ends.WallEndMemory`): `state[:n_old]` rows
+    (x, y, ux, uy, length, radius, seen) -> `out_state` (at most its length, nearest first
+    when cut; this scan's ends first), and the remembered ends this scan does not show into
+    `out_circles` (x, y, r). Returns (rows of out_state, rows of out_circles). The scan's rays
+    are in ascending angle: `lidar`, `angles`; its clusters' points `P`."""
+    R = lidar.shape[0]
+    hit = np.empty(R, dtype=np.bool_)
+    ray_ends = np.empty((R, 2))
+    for q in range(R):
+        r = lidar[q]
+        hit[q] = math.isfinite(r) and 0.0 <= r < 0.999 * max_range
+        reach = r if hit[q] else max_range
+        th = heading + angles[q]
+        ray_ends[q, 0] = origin[0] + reach * math.cos(th)
+        ray_ends[q, 1] = origin[1] + reach * math.sin(th)
+    K = first.shape[0]
+    cp, cd = np.empty((2 * K, 2)), np.empty((2 * K, 2))
+    cl, cr = np.empty(2 * K), np.empty(2 * K)
+    m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ray_step, full_circle,
+                       stub, cp, cd, cl, cr)
+    c = 0  # a peer's outline is no wall
+    for e in range(m):
+        near = False
+        for j in range(pc.shape[0]):
+            if math.hypot(cp[e, 0] - pc[j, 0], cp[e, 1] - pc[j, 1]) - pr[j] <= peer_margin:
+                near = True
+                break
+        if not near:
+            cp[c], cd[c], cl[c], cr[c] = cp[e], cd[e], cl[e], cr[e]
+            c += 1
+    keep = np.empty(n_old, dtype=np.bool_)
+    shown = np.empty(n_old, dtype=np.bool_)
+    for e in range(n_old):
+        keep[e] = now - state[e, 6] <= memory + 1e-9
+    ends_unseen(state[:n_old, 0:2], state[:n_old, 2:4], state[:n_old, 4], state[:n_old, 5],
+                origin, ray_ends, circles, P, pc, pr, cp[:c], cr[:c], start, tol, keep, shown)
+    n = c
+    for e in range(n_old):
+        n += keep[e]
+    rows = np.empty((n, 7))
+    unseen = np.zeros(n, dtype=np.bool_)
+    for e in range(c):
+        rows[e, 0], rows[e, 1], rows[e, 2], rows[e, 3] = cp[e, 0], cp[e, 1], cd[e, 0], cd[e, 1]
+        rows[e, 4], rows[e, 5], rows[e, 6] = cl[e], cr[e], now
+    i = c
+    for e in range(n_old):
+        if keep[e]:
+            rows[i] = state[e]
+            if shown[e]:
+                rows[i, 6] = now  # seen again: still there
+            else:
+                unseen[i] = True
+            i += 1
+    cap = out_state.shape[0]
+    if n > cap:
+        gap = np.empty(n)
+        for e in range(n):
+            gap[e] = math.hypot(rows[e, 0] - position[0], rows[e, 1] - position[1]) - rows[e, 5]
+        take = np.sort(np.argsort(gap, kind="mergesort")[:cap])
+    else:
+        take = np.arange(n)
+    k = 0
+    for t in range(take.shape[0]):
+        e = take[t]
+        out_state[t] = rows[e]
+        if unseen[e]:
+            out_circles[k, 0], out_circles[k, 1], out_circles[k, 2] = rows[e, 0], rows[e, 1], \
+                rows[e, 5]
+            k += 1
+    return take.shape[0], k

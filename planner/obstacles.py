@@ -16,7 +16,8 @@ from planner.config import PerceptionConfig
 from planner.kernels import unseen
 from planner.lost_peers import make_lost_peers
 from planner.observation import EgoObservation
-from planner.perception import scan_circles
+from planner.perception import CircleFits, ScanClusters, scan_circles_and_fits
+from planner.wall_ends import WallEndMemory
 
 _NO_POINTS = np.zeros((0, 2))
 
@@ -84,6 +85,44 @@ class NoMemory:
         pass
 
 
+class WallEndCircles:
+    """The remembered wall ends the scan no longer shows (`planner.wall_ends`), added to the
+    obstacle circles, the nearest `max_circles` kept."""
+
+    def __init__(self, config: PerceptionConfig, ray_angles: np.ndarray,
+                 lidar_range: float) -> None:
+        self.max_circles = config.max_circles
+        self.memory = WallEndMemory(config.wall_end_memory, ray_angles, lidar_range,
+                                    config.max_wall_ends)
+
+    def reset(self) -> None:
+        self.memory.reset()
+
+    def __call__(self, ego: EgoObservation, circles: np.ndarray, found: np.ndarray,
+                 clusters: ScanClusters, fits: CircleFits, scan_heading: float) -> np.ndarray:
+        """`circles` (M, 3) and the remembered ends; `found`: this scan's own circles."""
+        peers = ego.peers
+        ends = self.memory(ego.time - ego.lidar_age, ego.position, clusters, fits, ego.lidar,
+                           scan_heading, found, peers.positions[peers.present],
+                           peers.radii[peers.present])
+        if not len(ends):
+            return circles
+        merged = np.vstack((circles, ends))
+        gap = np.hypot(merged[:, 0] - ego.position[0], merged[:, 1] - ego.position[1]) \
+            - merged[:, 2]
+        return merged[np.argsort(gap, kind="stable")[: self.max_circles]]
+
+
+class NoWallEnds:
+    """No wall-end memory (`wall_end_memory = 0`): the circles as they are."""
+
+    def __call__(self, ego: EgoObservation, circles: np.ndarray, *args: object) -> np.ndarray:
+        return circles
+
+    def reset(self) -> None:
+        pass
+
+
 class LidarObstacles:
     """Lidar -> obstacle circles (M, 3) of (x, y, r), heard peers removed, and the peers no
     longer heard added back to the ego's peers (`planner.lost_peers`)."""
@@ -97,16 +136,20 @@ class LidarObstacles:
         self.memory: CircleMemory | NoMemory = (CircleMemory(config) if config.memory > 0.0
                                                 else NoMemory())
         self.lost_peers = make_lost_peers(config)
+        self.wall_ends: WallEndCircles | NoWallEnds = (
+            WallEndCircles(config, self.ray_angles, self.lidar_range)
+            if config.wall_end_memory > 0.0 else NoWallEnds())
 
     def reset(self) -> None:
         self.memory.reset()
         self.lost_peers.reset()
+        self.wall_ends.reset()
 
     def __call__(self, ego: EgoObservation) -> tuple[EgoObservation, np.ndarray]:
         """`ego` with its lost peers among its peers, and the obstacle circles."""
         cfg, peers = self.cfg, ego.peers
         scan_p, scan_heading = scan_pose(ego)
-        circles, clusters = scan_circles(
+        circles, clusters, fits = scan_circles_and_fits(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
             peer_positions=peers.positions[peers.present], peer_radii=peers.radii[peers.present],
@@ -115,4 +158,5 @@ class LidarObstacles:
         ego, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
         found = (np.column_stack((circles.center, circles.radius)) if len(circles)
                  else np.zeros((0, 3)))
-        return ego, self.memory(ego, found, clusters.points)
+        kept = self.memory(ego, found, clusters.points)
+        return ego, self.wall_ends(ego, kept, found, clusters, fits, scan_heading)

@@ -54,6 +54,7 @@ __all__ = [
     "is_return",
     "keep_nearest",
     "scan_circles",
+    "scan_circles_and_fits",
     "scan_points",
     "scan_to_circles",
 ]
@@ -289,7 +290,7 @@ def keep_nearest(circles: Circles, position: np.ndarray, max_circles: int) -> Ci
     return circles.take(np.argsort(gap, kind="stable")[: max(int(max_circles), 0)])
 
 
-def scan_circles(
+def scan_circles_and_fits(
     ranges: np.ndarray,
     angles: np.ndarray,
     max_range: float,
@@ -307,9 +308,9 @@ def scan_circles(
     min_fit_points: int = 5,
     wrap: bool | None = None,
     bridge: int = 0,
-) -> tuple[Circles, ScanClusters]:
-    """Obstacle circles from one scan, nearest first, and the scan's clusters (whose
-    ``points`` are every return, for a caller that needs them too).
+) -> tuple[Circles, ScanClusters, CircleFits]:
+    """Obstacle circles from one scan, nearest first, the scan's clusters (whose ``points``
+    are every return, for a caller that needs them too) and their circle fits.
 
     ``ranges``, ``angles`` ``(R,)``: ray lengths and angles relative to ``heading`` (ascending,
     as the lidar sweeps); ``position`` (2,) and ``heading`` the sensor pose. ``split_jump = inf``
@@ -327,7 +328,17 @@ def scan_circles(
     fits = fit_circles(clusters, max_fit_radius, fit_tol, min_fit_points)
     circles = cover_clusters(clusters, fits, max_cluster_length)
     circles = drop_peers(circles, clusters, peer_positions, peer_radii, peer_margin)
-    return keep_nearest(circles, clusters.origin, max_circles), clusters
+    return keep_nearest(circles, clusters.origin, max_circles), clusters, fits
+
+
+def scan_circles(ranges: np.ndarray, angles: np.ndarray, max_range: float,
+                 position: np.ndarray, heading: float, *args: Any,
+                 **kwargs: Any) -> tuple[Circles, ScanClusters]:
+    """`scan_circles_and_fits` without the fits (the same arguments): the obstacle circles,
+    nearest first, and the scan's clusters."""
+    circles, clusters, _ = scan_circles_and_fits(ranges, angles, max_range, position, heading,
+                                                 *args, **kwargs)
+    return circles, clusters
 
 
 def scan_to_circles(ranges: np.ndarray, angles: np.ndarray, max_range: float,

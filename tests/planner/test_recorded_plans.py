@@ -7,8 +7,9 @@ and exactly in statuses, fallbacks and trackers: on the CPU they were recorded o
 they match bit for bit, on an AMD EPYC the last bits differ (the compiled loops and OpenBLAS take
 other vector paths), by up to 1e-11 in plans and 5e-7 in `paper_holonomic_daqp`, which walks
 the whole fallback ladder (measured 2026-12-24). proxsuite is reproducible only to its tolerance
-(see the recorder; measured up to 6e-7 between processes), so its cases must match to 1e-5 in plans and actions and exactly in fallbacks and trackers; a failed
-QP may be reported as infeasible in one run and as hitting the iteration limit in the other.
+(see the recorder; measured up to 6e-7 between processes), so its cases must match to 1e-5 in
+plans and actions and exactly in fallbacks and trackers; a failed QP may be reported as
+infeasible in one run and as hitting the iteration limit in the other.
 
 The daqp cases' coefficients were replayed again on their recorded observations when parts of
 the cycle became compiled loops (`planner.kernels`), each time with their actions and stats
