@@ -528,12 +528,13 @@ def disc_centres(P, first, stop, origin, radius, steps, center, rms, chord):  # 
         rms[k] = math.sqrt(sq / n)
 
 
-@numba.njit(i8(R2, R1, RI1, RI1, RI1, RB1, RB1, R1, f8, b1, f8, W2, W2, W1, W1), **_JIT)
-def occluding_ends(P, ranges, pos, first, stop, fitted, hit, scan_ranges, ray_step, full_circle,
-                   stub, point, direction, length, radius):  # pragma: no cover - compiled
+@numba.njit(i8(R2, R1, RI1, RI1, RI1, RB1, RB1, R1, R2, f8, b1, f8, W2, W2, W1, W1), **_JIT)
+def occluding_ends(P, ranges, pos, first, stop, fitted, hit, scan_ranges, scan_ends, ray_step,
+                   full_circle, stub, point, direction, length, radius
+                   ):  # pragma: no cover - compiled
     """The occluding ends of the clusters (`wall_ends.occluding_ends`) into `point` (E, 2),
     `direction`, `length`, `radius` (E,); returns how many. `pos[i]`: the sorted ray index of
-    point i; `hit`, `scan_ranges`: every ray of the scan, sorted by angle."""
+    point i; `hit`, `scan_ranges`, `scan_ends`: every ray of the scan, sorted by angle."""
     n = hit.shape[0]
     m = 0
     for k in range(first.shape[0]):
@@ -559,6 +560,11 @@ def occluding_ends(P, ranges, pos, first, stop, fitted, hit, scan_ranges, ray_st
             d = math.hypot(dx, dy)
             if d < TINY:
                 continue
+            if hit[j]:  # the return beside it on the surface's line: the surface goes on
+                wx, wy = scan_ends[j, 0] - P[i, 0], scan_ends[j, 1] - P[i, 1]
+                along = -(wx * dx + wy * dy) / d
+                if along > 0.0 and abs(wx * dy - wy * dx) / d <= max(0.05, 0.1 * along):
+                    continue
             point[m, 0], point[m, 1] = P[i, 0], P[i, 1]
             direction[m, 0], direction[m, 1] = dx / d, dy / d
             length[m] = min(d, stub)
@@ -648,8 +654,8 @@ def wall_end_step(state, n_old, P, ranges, pos, first, stop, fitted, lidar, angl
     K = first.shape[0]
     cp, cd = np.empty((2 * K, 2)), np.empty((2 * K, 2))
     cl, cr = np.empty(2 * K), np.empty(2 * K)
-    m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ray_step, full_circle,
-                       stub, cp, cd, cl, cr)
+    m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ray_ends, ray_step,
+                       full_circle, stub, cp, cd, cl, cr)
     c = 0  # a peer's outline is no wall
     for e in range(m):
         near = False

@@ -102,9 +102,14 @@ class WallEndCircles:
                  clusters: ScanClusters, fits: CircleFits, scan_heading: float) -> np.ndarray:
         """`circles` (M, 3) and the remembered ends; `found`: this scan's own circles."""
         peers = ego.peers
+        have = peers.present
+        # the peers as heard and brought to the scan's time: a moving peer's outline lies
+        # ahead of its last message
+        lead = (peers.ages[have] - ego.lidar_age)[:, None] * peers.velocities[have]
+        pc = np.vstack((peers.positions[have], peers.positions[have] + lead))
+        pr = np.concatenate((peers.radii[have], peers.radii[have]))
         ends = self.memory(ego.time - ego.lidar_age, ego.position, clusters, fits, ego.lidar,
-                           scan_heading, found, peers.positions[peers.present],
-                           peers.radii[peers.present])
+                           scan_heading, found, pc, pr)
         if not len(ends):
             return circles
         merged = np.vstack((circles, ends))

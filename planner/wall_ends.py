@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import kernels
-from planner.perception import CircleFits, ScanClusters, _is_full_circle, is_return
+from planner.perception import CircleFits, ScanClusters, _is_full_circle, is_return, scan_points
 
 __all__ = ["PEER_MARGIN", "STUB", "WallEndMemory", "WallEnds", "occluding_ends"]
 
@@ -61,10 +61,14 @@ _NONE = WallEnds(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
 
 
 def occluding_ends(clusters: ScanClusters, fits: CircleFits, ranges: np.ndarray,
-                   angles: np.ndarray, max_range: float, stub: float = STUB) -> WallEnds:
+                   angles: np.ndarray, max_range: float, heading: float,
+                   stub: float = STUB) -> WallEnds:
     """The ends of the scan's clusters beside a range jump: the ray beside the end, outside
     the cluster, is a no-return or longer. Clusters of one point and fitted (round) clusters
-    have none. ``ranges``, ``angles``: the whole scan, as given to `cluster_scan`.
+    have none, nor has an end whose neighbouring return lies on the line of the cluster's
+    surface (a wall seen at a grazing angle, its returns farther apart than `split_jump`).
+    ``ranges``, ``angles``, ``heading``: the whole scan and the sensor's heading, as given to
+    `cluster_scan`.
 
     Each end is a circle of half the ray spacing at the cluster's last return, its stub up to
     `stub` m of the seen surface behind it. The object may end up to a spacing farther on;
@@ -83,11 +87,13 @@ def occluding_ends(clusters: ScanClusters, fits: CircleFits, ranges: np.ndarray,
     else:  # as the lidar sweeps: the given order
         scan_ranges, scan_angles, pos = ranges, angles, clusters.rays
     hit = is_return(scan_ranges, max_range)
+    ends = scan_points(np.where(hit, scan_ranges, float(max_range)), scan_angles,
+                       clusters.origin, heading)
     point, direction = np.empty((2 * K, 2)), np.empty((2 * K, 2))
     length, radius = np.empty(2 * K), np.empty(2 * K)
     m = kernels.occluding_ends(clusters.points, clusters.ranges, pos,
                                clusters.first, clusters.stop, fits.fitted, hit, scan_ranges,
-                               float(clusters.ray_step), _is_full_circle(scan_angles),
+                               ends, float(clusters.ray_step), _is_full_circle(scan_angles),
                                float(stub), point, direction, length, radius)
     return WallEnds(point[:m], direction[:m], length[:m], radius[:m])
 

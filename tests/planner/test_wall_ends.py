@@ -16,7 +16,8 @@ WALL = ((1.0, -1.0), (1.0, 1.0))  # a wall ahead of a sensor at the origin, head
 
 def ends_of(ranges: np.ndarray, pose=(0.0, 0.0, 0.0)):
     clusters = cluster_scan(ranges, ANGLES, MAX_RANGE, np.array(pose[:2]), pose[2])
-    return occluding_ends(clusters, fit_circles(clusters, 0.3), ranges, ANGLES, MAX_RANGE), \
+    return occluding_ends(clusters, fit_circles(clusters, 0.3), ranges, ANGLES, MAX_RANGE,
+                         pose[2]), \
         clusters
 
 
@@ -41,9 +42,19 @@ def test_a_free_standing_wall_has_its_two_ends() -> None:
     shuffle = np.random.default_rng(0).permutation(len(ANGLES))
     clusters = cluster_scan(ranges[shuffle], ANGLES[shuffle], MAX_RANGE, np.zeros(2), 0.0)
     again = occluding_ends(clusters, fit_circles(clusters, 0.3), ranges[shuffle],
-                           ANGLES[shuffle], MAX_RANGE)
+                           ANGLES[shuffle], MAX_RANGE, 0.0)
     order = np.lexsort(ends.point.T)
     np.testing.assert_allclose(again.point[np.lexsort(again.point.T)], ends.point[order])
+
+
+def test_a_wall_at_a_grazing_angle_ends_only_at_its_ends() -> None:
+    """A long wall y = 0.5, x in [-5, 5], seen from the origin: its far returns lie more than
+    `split_jump` apart, so it comes as many clusters (the farthest of one return each), but
+    where each stops its neighbouring return lies on its line: no end between."""
+    ranges = scan((0.0, 0.0, 0.0), segments=[((-5.0, 0.5), (5.0, 0.5))])
+    ends, clusters = ends_of(ranges)
+    assert clusters.n_clusters > 2 and clusters.counts.max() > 100
+    assert len(ends) == 0
 
 
 def test_an_end_behind_a_nearer_object_is_no_end() -> None:
