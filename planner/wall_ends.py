@@ -8,15 +8,16 @@ sweep (two door jambs, one maze wall) was a robot creeping into such a wall end.
 of every cover circle crowded doors and cost success (docs/decisions.md).
 
 So a cluster's end beside a range jump (the next ray outside the cluster a no-return or
-farther: an occluding edge) is kept as a point: a circle of half the ray spacing at its range,
-with the stub of the cluster's points behind it (the direction and up to `STUB` m of the seen
-surface). It is replaced by a new end that overlaps it, dropped when a peer's disc overlaps it,
-when a ray passes through its stub (the surface is not there: something that moved), or when
-no scan has shown it for `wall_end_memory` s. A scan shows it when one of its circles covers
-it or one of its returns lies in it; only the ends the current scan does not show are added to
-the obstacle circles. (Dropping the ends a scan shows lost a jamb: its one grazing return there
-was a cluster of a single point, which has no end of its own.) Round clusters (fitted circles)
-have no ends: a round object is never seen edge-on.
+farther, its return not on the line of the cluster's surface: an occluding edge) is kept as a
+point: a circle of half the ray spacing at its range, with the stub of the cluster's points
+behind it (the direction and up to `STUB` m of the seen surface). It is replaced by a new end
+that overlaps it, dropped when a peer's disc overlaps it, when a ray passes through its stub
+(the surface is not there: something that moved), or when no scan has shown it for
+`wall_end_memory` s. A scan shows it when one of its circles covers it or one of its returns
+lies in it; only the ends the current scan does not show are added to the obstacle circles.
+(Dropping the ends a scan shows lost a jamb: its one grazing return there was a cluster of a
+single point, which has no end of its own.) Round clusters (fitted circles) have no ends: a
+round object is never seen edge-on.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ STUB = 0.3
 """How much of the seen surface behind an end is kept (m): a ray through it frees the end."""
 PEER_MARGIN = 0.15
 """An end this near a peer's disc is the peer's outline (as `perception.drop_peers`)."""
-_START = 0.01  # the stub starts this far behind the end: a ray just past the end frees nothing
+_START = 0.01  # the stub starts this far beyond the end's circle: a ray just past frees nothing
 _TOL = 0.05  # a ray that ends within this of the stub may have hit it (m)
 
 
