@@ -45,6 +45,7 @@ VARIANTS: dict[str, dict] = {  # name -> PlannerConfig.replace(...) sections
     "wall planes from the robot": {"regions": {"obstacle_normals": "position"}},
     "1 mm overlap margin": {"regions": {"overlap_margin": 1e-3}},
     "no obstacle memory": {"perception": {"memory": 0.0}},
+    "no wall ends": {"perception": {"wall_end_memory": 0.0}},
     "right-hand rule of before": {"deadlock": {"time": 1.0, "angle": 0.8,
                                                "waypoints_while_escaping": True}},
     "static buffered cells (no sliding)": {"regions": {"slide": "none"}},
