@@ -52,11 +52,6 @@ class WallEnds:
     def __len__(self) -> int:
         return int(self.radius.shape[0])
 
-    def take(self, index: np.ndarray) -> WallEnds:
-        """The ends selected by ``index`` (a boolean mask or indices, in that order)."""
-        return WallEnds(self.point[index], self.direction[index], self.length[index],
-                        self.radius[index])
-
 
 _NONE = WallEnds(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
 

@@ -392,6 +392,7 @@ def test_config_from_dict_rejects_unknown_keys_and_bad_values() -> None:
         ("trajectory", {"bezier_segments": 0}), ("fallback", {"relax_factor": 0.0}),
         ("tracking", {"kp": -1.0}), ("deadlock", {"rule": "left_hand"}),
         ("tracking", {"diff_drive": "pure_pursuit"}),
+        ("perception", {"wall_end_memory": -1.0}), ("perception", {"max_wall_ends": 2.5}),
     ]
     for section, data in bad:
         key = next(iter(data))
