@@ -528,6 +528,19 @@ def disc_centres(P, first, stop, origin, radius, steps, center, rms, chord):  # 
         rms[k] = math.sqrt(sq / n)
 
 
+@numba.njit(nt.void(R1, R1, f8, R1, f8, WB1, W2), **_JIT)
+def ray_ends(lidar, angles, heading, origin, max_range, hit, ends):  # pragma: no cover - compiled
+    """Which rays hit something (`perception.is_return`) into `hit` (R,), and where each ends
+    into `ends` (R, 2): its return, or `max_range` along it for a no-return (eq. 1)."""
+    for q in range(lidar.shape[0]):
+        r = lidar[q]
+        hit[q] = math.isfinite(r) and 0.0 <= r < 0.999 * max_range
+        reach = r if hit[q] else max_range
+        th = heading + angles[q]
+        ends[q, 0] = origin[0] + reach * math.cos(th)
+        ends[q, 1] = origin[1] + reach * math.sin(th)
+
+
 @numba.njit(i8(R2, R1, RI1, RI1, RI1, RB1, RB1, R1, R2, f8, b1, f8, W2, W2, W1, W1), **_JIT)
 def occluding_ends(P, ranges, pos, first, stop, fitted, hit, scan_ranges, scan_ends, ray_step,
                    full_circle, stub, point, direction, length, radius
@@ -580,8 +593,8 @@ def ends_unseen(point, direction, length, radius, origin, ray_ends, circles, ret
     when a new end (`new_point`, `new_radius`) overlaps it (it replaces it), a peer disc
     overlaps it, or a current ray (`origin` to `ray_ends`) crosses its stub (from `start`
     beyond the circle to `length` from the end, along `direction`) more than `tol` before its
-    own end; set shown[e]
-    when a current circle covers it or a current return lies in it (the scan sees it)."""
+    own end; set shown[e] when a current circle covers it or a current return lies in it (the
+    scan sees it)."""
     ox, oy = origin[0], origin[1]
     for e in range(point.shape[0]):
         shown[e] = False
@@ -630,31 +643,26 @@ def ends_unseen(point, direction, length, radius, origin, ray_ends, circles, ret
                 break
 
 
-@numba.njit(nt.UniTuple(i8, 2)(R2, i8, R2, R1, RI1, RI1, RI1, RB1, R1, R1, f8, R1, f8, f8, b1,
+@numba.njit(nt.UniTuple(i8, 2)(R2, R2, R1, RI1, RI1, RI1, RB1, R1, R1, f8, R1, f8, f8, b1,
                                f8, R2, R1, f8, R2, f8, f8, R1, f8, f8, W2, W2), **_JIT)
-def wall_end_step(state, n_old, P, ranges, pos, first, stop, fitted, lidar, angles, heading,
+def wall_end_step(state, P, ranges, pos, first, stop, fitted, lidar, angles, heading,
                   origin, max_range, ray_step, full_circle, stub, pc, pr, peer_margin, circles,
                   now, memory, position, start, tol, out_state,
                   out_circles):  # pragma: no cover - compiled
-    """One scan into the wall-end memory (`wall_ends.WallEndMemory`): `state[:n_old]` rows
+    """One scan into the wall-end memory (`wall_ends.WallEndMemory`): `state` rows
     (x, y, ux, uy, length, radius, seen) -> `out_state` (at most its length, nearest first
     when cut; this scan's ends first), and the remembered ends this scan does not show into
     `out_circles` (x, y, r). Returns (rows of out_state, rows of out_circles). The scan's rays
     are in ascending angle: `lidar`, `angles`; its clusters' points `P`."""
     R = lidar.shape[0]
     hit = np.empty(R, dtype=np.bool_)
-    ray_ends = np.empty((R, 2))
-    for q in range(R):
-        r = lidar[q]
-        hit[q] = math.isfinite(r) and 0.0 <= r < 0.999 * max_range
-        reach = r if hit[q] else max_range
-        th = heading + angles[q]
-        ray_ends[q, 0] = origin[0] + reach * math.cos(th)
-        ray_ends[q, 1] = origin[1] + reach * math.sin(th)
+    ends = np.empty((R, 2))
+    ray_ends(lidar, angles, heading, origin, max_range, hit, ends)
+    n_old = state.shape[0]
     K = first.shape[0]
     cp, cd = np.empty((2 * K, 2)), np.empty((2 * K, 2))
     cl, cr = np.empty(2 * K), np.empty(2 * K)
-    m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ray_ends, ray_step,
+    m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ends, ray_step,
                        full_circle, stub, cp, cd, cl, cr)
     c = 0  # a peer's outline is no wall
     for e in range(m):
@@ -670,8 +678,8 @@ def wall_end_step(state, n_old, P, ranges, pos, first, stop, fitted, lidar, angl
     shown = np.empty(n_old, dtype=np.bool_)
     for e in range(n_old):
         keep[e] = now - state[e, 6] <= memory + 1e-9
-    ends_unseen(state[:n_old, 0:2], state[:n_old, 2:4], state[:n_old, 4], state[:n_old, 5],
-                origin, ray_ends, circles, P, pc, pr, cp[:c], cr[:c], start, tol, keep, shown)
+    ends_unseen(state[:, 0:2], state[:, 2:4], state[:, 4], state[:, 5], origin, ends, circles, P,
+                pc, pr, cp[:c], cr[:c], start, tol, keep, shown)
     n = c
     for e in range(n_old):
         n += keep[e]

@@ -31,6 +31,13 @@ def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
     return ego.position, ego.heading
 
 
+def nearest(circles: np.ndarray, position: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the `k` circles (M, 3) with the smallest gap between `position` and their
+    boundary, nearest first (ties keep their order)."""
+    gap = np.hypot(circles[:, 0] - position[0], circles[:, 1] - position[1]) - circles[:, 2]
+    return np.argsort(gap, kind="stable")[:k]
+
+
 class CircleMemory:
     """Circles the scan no longer shows, kept for `memory` s (`PerceptionConfig`).
 
@@ -64,9 +71,7 @@ class CircleMemory:
         if keep.any():
             merged = np.vstack((circles, old[keep]))
             times = np.concatenate((np.full(len(circles), now), seen[keep]))
-            gap = np.hypot(merged[:, 0] - ego.position[0],
-                           merged[:, 1] - ego.position[1]) - merged[:, 2]
-            order = np.argsort(gap, kind="stable")[: cfg.max_circles]
+            order = nearest(merged, ego.position, cfg.max_circles)
             merged, times = merged[order], times[order]
         else:
             merged, times = circles, np.full(len(circles), now)
@@ -113,9 +118,7 @@ class WallEndCircles:
         if not len(ends):
             return circles
         merged = np.vstack((circles, ends))
-        gap = np.hypot(merged[:, 0] - ego.position[0], merged[:, 1] - ego.position[1]) \
-            - merged[:, 2]
-        return merged[np.argsort(gap, kind="stable")[: self.max_circles]]
+        return merged[nearest(merged, ego.position, self.max_circles)]
 
 
 class NoWallEnds:

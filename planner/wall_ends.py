@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import kernels
-from planner.perception import CircleFits, ScanClusters, _is_full_circle, is_return, scan_points
+from planner.perception import CircleFits, ScanClusters, _is_full_circle
 
-__all__ = ["PEER_MARGIN", "STUB", "WallEndMemory", "WallEnds", "occluding_ends"]
+__all__ = ["PEER_MARGIN", "STUB", "WallEndMemory", "WallEnds", "occluding_ends", "sweep_order"]
 
 STUB = 0.3
 """How much of the seen surface behind an end is kept (m): a ray through it frees the end."""
@@ -53,7 +53,15 @@ class WallEnds:
         return int(self.radius.shape[0])
 
 
-_NONE = WallEnds(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), np.zeros(0))
+def sweep_order(angles: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """How to take a scan's rays in ascending angle: (the order, each given ray's position in
+    it), or (None, None) when they already are (as a lidar sweeps)."""
+    if angles.size < 2 or (angles[1:] > angles[:-1]).all():
+        return None, None
+    order = np.argsort(angles, kind="stable")
+    pos = np.empty(order.size, dtype=np.int64)
+    pos[order] = np.arange(order.size)
+    return order, pos
 
 
 def occluding_ends(clusters: ScanClusters, fits: CircleFits, ranges: np.ndarray,
@@ -72,25 +80,21 @@ def occluding_ends(clusters: ScanClusters, fits: CircleFits, ranges: np.ndarray,
     crosses the surface's line) crowded doors: doorway 6, seeds 0-9, 58 % against 82 %."""
     ranges = np.asarray(ranges, dtype=np.float64).reshape(-1)
     angles = np.asarray(angles, dtype=np.float64).reshape(-1)
+    order, pos = sweep_order(angles)
+    if order is None:
+        pos = clusters.rays
+    else:
+        ranges, angles, pos = ranges[order], angles[order], pos[clusters.rays]
+    hit, ends = np.empty(ranges.size, dtype=bool), np.empty((ranges.size, 2))
+    kernels.ray_ends(ranges, angles, float(heading), clusters.origin, float(max_range), hit,
+                     ends)
     K = clusters.n_clusters
-    if K == 0:
-        return _NONE
-    if angles.size > 1 and not (angles[1:] > angles[:-1]).all():
-        order = np.argsort(angles, kind="stable")
-        pos = np.empty(order.size, dtype=np.int64)
-        pos[order] = np.arange(order.size)
-        scan_ranges, scan_angles, pos = ranges[order], angles[order], pos[clusters.rays]
-    else:  # as the lidar sweeps: the given order
-        scan_ranges, scan_angles, pos = ranges, angles, clusters.rays
-    hit = is_return(scan_ranges, max_range)
-    ends = scan_points(np.where(hit, scan_ranges, float(max_range)), scan_angles,
-                       clusters.origin, heading)
     point, direction = np.empty((2 * K, 2)), np.empty((2 * K, 2))
     length, radius = np.empty(2 * K), np.empty(2 * K)
-    m = kernels.occluding_ends(clusters.points, clusters.ranges, pos,
-                               clusters.first, clusters.stop, fits.fitted, hit, scan_ranges,
-                               ends, float(clusters.ray_step), _is_full_circle(scan_angles),
-                               float(stub), point, direction, length, radius)
+    m = kernels.occluding_ends(clusters.points, clusters.ranges, pos, clusters.first,
+                               clusters.stop, fits.fitted, hit, ranges, ends,
+                               float(clusters.ray_step), _is_full_circle(angles), float(stub),
+                               point, direction, length, radius)
     return WallEnds(point[:m], direction[:m], length[:m], radius[:m])
 
 
@@ -106,16 +110,9 @@ class WallEndMemory:
         angles = np.asarray(ray_angles, dtype=np.float64).reshape(-1)
         self.lidar_range = float(lidar_range)
         # the step takes the rays in ascending angle: the lidar's sweep, else sorted once here
-        self._order = (None if angles.size < 2 or (angles[1:] > angles[:-1]).all()
-                       else np.argsort(angles, kind="stable"))
-        self._pos = None
-        if self._order is not None:
-            self._pos = np.empty(angles.size, dtype=np.int64)
-            self._pos[self._order] = np.arange(angles.size)
-            angles = angles[self._order]
-        self._angles = angles
-        self._full = _is_full_circle(angles)
-        self._out_circles = np.empty((self.max_ends, 3))
+        self._order, self._pos = sweep_order(angles)
+        self._angles = angles if self._order is None else angles[self._order]
+        self._full = _is_full_circle(self._angles)
         self.reset()
 
     def reset(self) -> None:
@@ -147,14 +144,14 @@ class WallEndMemory:
             pos = clusters.rays
         else:
             lidar, pos = lidar[self._order], self._pos[clusters.rays]
-        out = np.empty((self.max_ends, 7))
+        out, circles_out = np.empty((self.max_ends, 7)), np.empty((self.max_ends, 3))
         n, k = kernels.wall_end_step(
-            self._state, len(self), clusters.points, clusters.ranges, pos, clusters.first,
+            self._state, clusters.points, clusters.ranges, pos, clusters.first,
             clusters.stop, fits.fitted, lidar, self._angles, float(heading), clusters.origin,
             self.lidar_range, float(clusters.ray_step), self._full, STUB,
             np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2),
             np.asarray(peer_radii, dtype=np.float64).reshape(-1), PEER_MARGIN,
             np.asarray(circles, dtype=np.float64).reshape(-1, 3), float(now), self.memory,
-            np.asarray(position, dtype=np.float64)[:2], _START, _TOL, out, self._out_circles)
+            np.asarray(position, dtype=np.float64)[:2], _START, _TOL, out, circles_out)
         self._state = out[:n]
-        return self._out_circles[:k].copy()
+        return circles_out[:k]
