@@ -132,17 +132,26 @@ class WaypointConfig:
     and an early one holds its schedule). Measured: a 2 s lead bought slack at the crowded
     intersection but broke the doorway's one-at-a-time schedule (4 % against 67 % success).
     Waypoints timed inside the horizon are pinned as equalities (eq. 19, `mode='equality'`) or
-    pulled toward with weight `q_waypoint` (`mode='soft'`)."""
+    pulled toward with weight `q_waypoint` (`mode='soft'`). `keep_right` (ours,
+    `planner.lanes`): in a corridor the aim and those waypoints move to the right of the way by
+    the robot's radius + the regions' safety margin + `lane_gap`, less where a lidar circle is
+    nearer on that side, so robots meeting head-on pass side by side (False, the default: the
+    scenario's points; two robots swapping the ends of a 1 m corridor stood nose to nose; on
+    in the sparse maze it gained nothing and brought contacts, docs/decisions.md)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0
     target: WaypointTarget = "timed_path"
     catch_up: float = 0.8
     lead: float = 0.5
+    keep_right: bool = False
+    lane_gap: float = 0.05
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, positive=("catch_up",), non_negative=("q_waypoint",))
+        _check_numbers(self, positive=("catch_up",), non_negative=("q_waypoint", "lane_gap"))
+        check(isinstance(self.keep_right, bool), "WaypointConfig", "keep_right",
+              self.keep_right, "True or False")
         check_non_negative("WaypointConfig", "lead", self.lead, finite=False)
         check(self.catch_up <= 1.0, "WaypointConfig", "catch_up", self.catch_up,
               "a fraction of the top speed in (0, 1]")

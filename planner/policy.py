@@ -5,7 +5,8 @@ One `act` = one planning cycle (25 Hz by default), a pipeline of stages, each a 
 1. decode the observation by field names (`planner.observation`);
 2. the lidar scan as obstacle circles, from the pose at scan time (`planner.obstacles`, section IV),
    and the peers no longer heard, followed in it, as peers (`planner.lost_peers`);
-3. the aim: target waypoint, then the deadlock rule (`planner.targets`);
+3. the aim: target waypoint (`planner.targets`), guidance around obstacles (`planner.guidance`),
+   the lane to the right of the way (`planner.lanes`), then the deadlock rule;
 4. safe regions: peers forward-simulated (eq. 2), sizes inflated (section V-B), one polytope per
    sample time from separating hyperplanes (section V-C) (`planner.regions`);
 5. the QP of eq. 22: derivative, terminal, waypoint and obstacle costs (eq. 12-18); waypoint,
@@ -31,6 +32,7 @@ from planner.bezier import PiecewiseBezier
 from planner.config import PlannerConfig
 from planner.deadline import LATE, Deadline
 from planner.guidance import make_guidance
+from planner.lanes import make_lanes
 from planner.observation import EgoObservation, decode
 from planner.obstacles import LidarObstacles
 from planner.polynomial import PolynomialBasis
@@ -143,6 +145,8 @@ class QPPlanner:
         self.target = make_target_rule(cfg.waypoints, traj.horizon)
         self.deadlock = make_deadlock_rule(cfg.deadlock)
         self.guidance = make_guidance(cfg.guidance, layout.ray_angles, layout.lidar_range)
+        self.lanes = make_lanes(cfg.waypoints.keep_right, cfg.waypoints.lane_gap,
+                                cfg.regions.safety_margin)
         self.regions, region_rows = make_regions(cfg.regions, self.basis, self.ts,
                                                  layout.max_peers, cfg.perception.max_circles)
         self.builder = QPBuilder(
@@ -178,7 +182,8 @@ class QPPlanner:
         # the last accepted plan re-expressed from now: warm start, linearisation, fallback
         prev = self.basis.shift(last[1], ego.time - last[0]) if last is not None else None
         ego, circles = self.obstacles(ego)  # ego's peers now include its lost peers
-        target = self.deadlock.aim(ego, self.guidance(ego, self.target(ego), circles), circles)
+        target = self.guidance(ego, self.target(ego), circles)
+        target = self.deadlock.aim(ego, self.lanes(ego, target, circles), circles)
         regions = self.regions.build(ego, circles, prev)
         qp = self.builder.build(ego, target, circles, regions, prev, last)
         solution = self.ladder.solve(qp, ego, regions, prev,

@@ -1,0 +1,131 @@
+"""Stage 3c (ours): keep right — the aim and the waypoints inside the horizon moved into a lane
+to the right of the way, so robots meeting head-on in a corridor pass side by side.
+
+The scenarios put every robot's waypoints on the corridor's centre line. Two robots meeting
+head-on there stand nose to nose: each one's buffered plane blocks the other's way, and the
+waypoint terms pull both back to the line whichever way one steps aside. Measured: two robots
+of radius 0.15 m swapping ends of a straight 1 m corridor (room for three abreast) stood still
+for the whole 60 s episode; in lanes 0.25 m from the middle both arrived at 15.5 s.
+
+Each point moves the lane's offset (the robot's radius + the regions' safety margin + `gap`, so
+two robots in opposite lanes pass 2 `gap` clear) along the right-hand normal of the path
+there: a waypoint, where
+the path turns, to the point where the two legs' offset lines meet (at most twice the offset
+from it); the aim along the normal of the path's segment it lies on (or, when guidance moved
+it off the path, of the way towards it). Where a lidar circle grown by the robot's radius is
+nearer than that on the right, the point moves only that far: the lane never presses a robot
+into a wall. A lane is kept only in a corridor: where the free width across (between the
+grown circles on both sides) holds two lanes but no more than two lanes and a robot. In a door
+one robot wide the point stays in the middle (measured: lanes there cost the doorway 6-12
+points); in the open, and in the intersection's 4 m arms, whose waypoints already keep right,
+robots pass without it (lanes in the arms pressed the robots to the walls: 8 robots on time
+75 -> 62 %, seeds 0-3). A point the plan stops at (the goal, a waypoint to turn back at)
+stays where it is.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from planner.observation import EgoObservation
+from planner.targets import Target
+
+__all__ = ["KeepRight", "NoLanes", "free_along", "make_lanes"]
+
+
+def free_along(q: np.ndarray, n: np.ndarray, circles: np.ndarray, inflate: float) -> float:
+    """Distance from `q` along the unit vector `n` to the first circle (x, y, r) grown by
+    `inflate`: inf when the ray meets none, 0 when `q` lies inside one."""
+    if len(circles) == 0:
+        return math.inf
+    d = circles[:, :2] - q
+    along = d @ n
+    perp2 = (d * d).sum(axis=1) - along * along
+    rho2 = (circles[:, 2] + inflate) ** 2
+    hit = perp2 < rho2
+    if not hit.any():
+        return math.inf
+    half = np.sqrt(rho2[hit] - perp2[hit])
+    exit_ = along[hit] + half
+    ahead = exit_ > 0.0  # a circle wholly behind q does not bound the way
+    if not ahead.any():
+        return math.inf
+    return float(max((along[hit] - half)[ahead].min(), 0.0))
+
+
+def right_of(u: np.ndarray) -> np.ndarray:
+    return np.array([u[1], -u[0]])
+
+
+class NoLanes:
+    """The scenario's waypoints as they are (the paper)."""
+
+    def __call__(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
+        return target
+
+
+class KeepRight:
+    """The target's points moved to the right of the way by the robot's radius +
+    `safety_margin` + `gap` (module docstring): two robots in opposite lanes pass 2 `gap` clear
+    of each other's inflated sizes."""
+
+    def __init__(self, gap: float, safety_margin: float) -> None:
+        self.gap, self.safety_margin = float(gap), float(safety_margin)
+        self.offset = 0.0  # of the robot being planned, set each call
+
+    def along_normal(self, q: np.ndarray, n: np.ndarray, circles: np.ndarray, radius: float,
+                     stretch: float = 1.0) -> np.ndarray:
+        """q moved `offset * stretch` along the unit vector n, less where a grown circle is
+        nearer; only where the free width across (between the grown circles on both sides)
+        holds two lanes and no more than two lanes and a robot. `stretch` >= 1: n crosses the
+        way at a slant (a turn's bisector), which lengthens every width by that much."""
+        right = free_along(q, n, circles, radius)
+        width = right + free_along(q, -n, circles, radius)
+        if not 2.0 * self.offset <= width / stretch <= 2.0 * (self.offset + radius):
+            return q
+        return q + min(self.offset * stretch, right) * n
+
+    def lane_vertex(self, q: np.ndarray, u_in: np.ndarray, u_out: np.ndarray,
+                    circles: np.ndarray, radius: float) -> np.ndarray:
+        """The lane's point for the path vertex q between the unit legs u_in and u_out."""
+        n_in = right_of(u_in)
+        b = n_in + right_of(u_out)
+        nb = math.hypot(b[0], b[1])
+        if nb < 1e-6:  # the path turns straight back: no side to keep
+            return q
+        b = b / nb
+        # the offset lines of the two legs meet offset / cos(half the turn) along the bisector
+        cos_half = max(float(b @ n_in), 0.5)
+        return self.along_normal(q, b, circles, radius, 1.0 / cos_half)
+
+    def __call__(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
+        self.offset = ego.radius + self.safety_margin + self.gap
+        wps = ego.waypoints
+        path = np.vstack((np.asarray(ego.position, dtype=np.float64)[None, :],
+                          wps.points[wps.valid].astype(np.float64)))
+        legs = np.diff(path, axis=0)
+        length = np.hypot(legs[:, 0], legs[:, 1])
+        unit = legs / np.maximum(length, 1e-9)[:, None]
+        # the timed waypoints are the first observed ones, in order
+        inside = []
+        for k, (xy, t) in enumerate(target.inside):
+            u_out = unit[k + 1] if k + 1 < len(unit) else unit[k]
+            inside.append((self.lane_vertex(np.asarray(xy, dtype=np.float64), unit[k], u_out,
+                                            circles, ego.radius), t))
+        point = np.asarray(target.point, dtype=np.float64)
+        if not target.stop and len(unit):
+            rel = point - path[:-1]
+            s = np.clip((rel * unit).sum(axis=1), 0.0, length)
+            off = np.hypot(*(rel - s[:, None] * unit).T)
+            k = int(np.argmin(off))
+            d = unit[k] if off[k] < 0.1 else point - path[0]
+            nd = math.hypot(d[0], d[1])
+            if nd > 1e-9:
+                point = self.along_normal(point, right_of(d / nd), circles, ego.radius)
+        return Target(point, target.stop, tuple(inside))
+
+
+def make_lanes(keep_right: bool, gap: float, safety_margin: float) -> KeepRight | NoLanes:
+    return KeepRight(gap, safety_margin) if keep_right else NoLanes()
