@@ -8,19 +8,21 @@ of radius 0.15 m swapping ends of a straight 1 m corridor (room for three abreas
 for the whole 60 s episode; in lanes 0.25 m from the middle both arrived at 15.5 s.
 
 Each point moves the lane's offset (the robot's radius + the regions' safety margin + `gap`, so
-two robots in opposite lanes pass 2 `gap` clear) along the right-hand normal of the path
-there: a waypoint, where
-the path turns, to the point where the two legs' offset lines meet (at most twice the offset
-from it); the aim along the normal of the path's segment it lies on (or, when guidance moved
-it off the path, of the way towards it). Where a lidar circle grown by the robot's radius is
-nearer than that on the right, the point moves only that far: the lane never presses a robot
-into a wall. A lane is kept only in a corridor: where the free width across (between the
-grown circles on both sides) holds two lanes but no more than two lanes and a robot. In a door
-one robot wide the point stays in the middle (measured: lanes there cost the doorway 6-12
-points); in the open, and in the intersection's 4 m arms, whose waypoints already keep right,
-robots pass without it (lanes in the arms pressed the robots to the walls: 8 robots on time
-75 -> 62 %, seeds 0-3). A point the plan stops at (the goal, a waypoint to turn back at)
-stays where it is.
+two robots in opposite lanes pass 2 `gap` clear) along the right-hand normal of the path there:
+a waypoint where the path turns to the point where the two legs' offset lines meet (at most
+twice the offset from it); the aim along the normal of the path's segment it lies on (or, when
+guidance moved it off the path, of the way towards it). Where a lidar circle grown by the
+robot's radius is nearer than that on the right, the point moves only that far: the lane never
+presses a robot into a wall. A lane is kept only in a corridor: where the free width across
+(between the grown circles on both sides) holds two lanes but no more than two lanes and a
+robot. In a door one robot wide the point stays in the middle (measured: lanes there cost the
+doorway 6-12 points); in the open, and in the intersection's 4 m arms, whose waypoints already
+keep right, robots pass without it (lanes in the arms pressed the robots to the walls: 8 robots
+on time 75 -> 62 %, seeds 0-3). A point the plan stops at (the goal, a waypoint to turn back
+at) stays where it is.
+
+Off in `best` (`waypoints.keep_right`): in the sparse maze, 30 seeds, it gained nothing (14.3 %
+against 16.3 %); the maze's jams are knots of whole teams at junctions (docs/decisions.md).
 """
 
 from __future__ import annotations
@@ -73,21 +75,21 @@ class KeepRight:
 
     def __init__(self, gap: float, safety_margin: float) -> None:
         self.gap, self.safety_margin = float(gap), float(safety_margin)
-        self.offset = 0.0  # of the robot being planned, set each call
 
-    def along_normal(self, q: np.ndarray, n: np.ndarray, circles: np.ndarray, radius: float,
-                     stretch: float = 1.0) -> np.ndarray:
+    @staticmethod
+    def along_normal(q: np.ndarray, n: np.ndarray, offset: float, circles: np.ndarray,
+                     radius: float, stretch: float = 1.0) -> np.ndarray:
         """q moved `offset * stretch` along the unit vector n, less where a grown circle is
         nearer; only where the free width across (between the grown circles on both sides)
         holds two lanes and no more than two lanes and a robot. `stretch` >= 1: n crosses the
         way at a slant (a turn's bisector), which lengthens every width by that much."""
         right = free_along(q, n, circles, radius)
         width = right + free_along(q, -n, circles, radius)
-        if not 2.0 * self.offset <= width / stretch <= 2.0 * (self.offset + radius):
+        if not 2.0 * offset <= width / stretch <= 2.0 * (offset + radius):
             return q
-        return q + min(self.offset * stretch, right) * n
+        return q + min(offset * stretch, right) * n
 
-    def lane_vertex(self, q: np.ndarray, u_in: np.ndarray, u_out: np.ndarray,
+    def lane_vertex(self, q: np.ndarray, u_in: np.ndarray, u_out: np.ndarray, offset: float,
                     circles: np.ndarray, radius: float) -> np.ndarray:
         """The lane's point for the path vertex q between the unit legs u_in and u_out."""
         n_in = right_of(u_in)
@@ -98,10 +100,10 @@ class KeepRight:
         b = b / nb
         # the offset lines of the two legs meet offset / cos(half the turn) along the bisector
         cos_half = max(float(b @ n_in), 0.5)
-        return self.along_normal(q, b, circles, radius, 1.0 / cos_half)
+        return self.along_normal(q, b, offset, circles, radius, 1.0 / cos_half)
 
     def __call__(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
-        self.offset = ego.radius + self.safety_margin + self.gap
+        offset = ego.radius + self.safety_margin + self.gap
         wps = ego.waypoints
         path = np.vstack((np.asarray(ego.position, dtype=np.float64)[None, :],
                           wps.points[wps.valid].astype(np.float64)))
@@ -113,7 +115,7 @@ class KeepRight:
         for k, (xy, t) in enumerate(target.inside):
             u_out = unit[k + 1] if k + 1 < len(unit) else unit[k]
             inside.append((self.lane_vertex(np.asarray(xy, dtype=np.float64), unit[k], u_out,
-                                            circles, ego.radius), t))
+                                            offset, circles, ego.radius), t))
         point = np.asarray(target.point, dtype=np.float64)
         if not target.stop and len(unit):
             rel = point - path[:-1]
@@ -123,7 +125,7 @@ class KeepRight:
             d = unit[k] if off[k] < 0.1 else point - path[0]
             nd = math.hypot(d[0], d[1])
             if nd > 1e-9:
-                point = self.along_normal(point, right_of(d / nd), circles, ego.radius)
+                point = self.along_normal(point, right_of(d / nd), offset, circles, ego.radius)
         return Target(point, target.stop, tuple(inside))
 
 
