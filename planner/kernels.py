@@ -33,9 +33,6 @@ RB1, RB2, RI1 = _array(b1, 1, True), _array(b1, 2, True), _array(i8, 1, True)
 W1, W2, W3 = (_array(f8, d, False) for d in (1, 2, 3))
 WB1, WB2, WI1 = _array(b1, 1, False), _array(b1, 2, False), _array(i8, 1, False)
 TINY = 1e-9  # a distance below which a normal is undefined
-# How far in front of a peer's disc a return may stop and still be the peer's outline (its
-# state's error at scan time); a return stopped earlier is something between, a wall say.
-PEER_DEPTH_TOL = 0.05
 
 
 @numba.njit(nt.void(R2, R3, R1, RB2, f8, b1, R1, b1, f8, R1, W3, W2, WB2, WB2, i8), **_JIT)
@@ -282,38 +279,16 @@ def cover_clusters(P, ranges, cont, starts, label, first, stop, origin, ray_step
     return m
 
 
-@numba.njit(b1(R1, f8, f8, f8, f8, f8, f8), **_JIT)
-def in_front(origin, px, py, cx, cy, r, tol):  # pragma: no cover - compiled
-    """Whether the return (px, py) of a ray from `origin` stopped before the ray would enter
-    the disc (cx, cy) of radius r + tol: something in front of that disc (a wall between the
-    sensor and a peer behind it), not its outline."""
-    dx, dy = px - origin[0], py - origin[1]
-    rng = math.hypot(dx, dy)
-    if rng <= 0.0:
-        return False
-    ux, uy = dx / rng, dy / rng
-    ox, oy = cx - origin[0], cy - origin[1]
-    along = ux * ox + uy * oy
-    perp2 = ox * ox + oy * oy - along * along
-    grown = r + tol
-    if perp2 >= grown * grown:  # the ray passes beside the disc: a flank, within the margin
-        return False
-    return rng < along - math.sqrt(grown * grown - perp2)
-
-
-@numba.njit(nt.void(R2, RI1, RI1, R1, R2, R1, f8, f8, WB1), **_JIT)
-def off_peers(P, start, stop, origin, pc, pr, margin, tol, keep):  # pragma: no cover - compiled
-    """keep[m]: whether some point of P[start[m]:stop[m]] is no peer's outline: farther than
-    `margin` from every peer disc (`pc` (K, 2), `pr` (K,)), or in front of the disc it is near
-    (`in_front` with `tol`; walls are segments, so a peer can stand right behind one)."""
+@numba.njit(nt.void(R2, RI1, RI1, R2, R1, f8, WB1), **_JIT)
+def off_peers(P, start, stop, pc, pr, margin, keep):  # pragma: no cover - compiled
+    """keep[m]: whether some point of P[start[m]:stop[m]] lies farther than `margin` from every
+    peer disc (`pc` (K, 2), `pr` (K,))."""
     for m in range(start.shape[0]):
         keep[m] = False
         for i in range(start[m], stop[m]):
             near = False
             for j in range(pc.shape[0]):
-                if (math.hypot(P[i, 0] - pc[j, 0], P[i, 1] - pc[j, 1]) <= pr[j] + margin
-                        and not in_front(origin, P[i, 0], P[i, 1], pc[j, 0], pc[j, 1], pr[j],
-                                         tol)):
+                if math.hypot(P[i, 0] - pc[j, 0], P[i, 1] - pc[j, 1]) <= pr[j] + margin:
                     near = True
                     break
             if not near:
@@ -689,13 +664,11 @@ def wall_end_step(state, P, ranges, pos, first, stop, fitted, lidar, angles, hea
     cl, cr = np.empty(2 * K), np.empty(2 * K)
     m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ends, ray_step,
                        full_circle, stub, cp, cd, cl, cr)
-    c = 0  # a peer's outline is no wall (what stands in front of a peer may be)
+    c = 0  # a peer's outline is no wall
     for e in range(m):
         near = False
         for j in range(pc.shape[0]):
-            if (math.hypot(cp[e, 0] - pc[j, 0], cp[e, 1] - pc[j, 1]) - pr[j] <= peer_margin
-                    and not in_front(origin, cp[e, 0], cp[e, 1], pc[j, 0], pc[j, 1], pr[j],
-                                     PEER_DEPTH_TOL)):
+            if math.hypot(cp[e, 0] - pc[j, 0], cp[e, 1] - pc[j, 1]) - pr[j] <= peer_margin:
                 near = True
                 break
         if not near:

@@ -28,7 +28,7 @@ stages, each a public function with a small frozen result; their loops are compi
    ``max_cluster_length = 0`` keeps one circle per cluster (the paper).
    Every circle covers all the points it was made from.
 4. `drop_peers`. A circle all of whose points lie within ``peer_margin`` of a known peer's disc
-   (and not in front of it) is dropped: peers are handled by hyperplanes (section V-C).
+   is dropped: peers are handled by hyperplanes (section V-C).
 5. `keep_nearest`. The ``max_circles`` circles nearest to the sensor (by gap to their
    boundary), nearest first.
 """
@@ -269,10 +269,7 @@ def drop_peers(
     peer_margin: float = 0.15,
 ) -> Circles:
     """Stage 4: the circles without those all of whose points lie within ``peer_margin`` of a
-    known peer's disc (``peer_positions`` (P, 2), ``peer_radii`` (P,), default 0) and no
-    nearer the sensor than where their rays would enter that disc grown by
-    `kernels.PEER_DEPTH_TOL`. The walls are segments with no thickness: a peer right behind
-    one is within the margin of the wall's returns, which are still the wall."""
+    known peer's disc (``peer_positions`` (P, 2), ``peer_radii`` (P,), default 0)."""
     if peer_positions is None or not len(peer_positions):
         return circles
     pc = np.asarray(peer_positions, dtype=np.float64).reshape(-1, 2)
@@ -280,9 +277,8 @@ def drop_peers(
     if peer_radii is not None:
         pr[:] = np.asarray(peer_radii, dtype=np.float64).reshape(-1)
     keep = np.empty(len(circles), dtype=bool)
-    kernels.off_peers(clusters.points, circles.start, circles.stop,
-                      np.asarray(clusters.origin, dtype=np.float64), pc, pr, float(peer_margin),
-                      kernels.PEER_DEPTH_TOL, keep)
+    kernels.off_peers(clusters.points, circles.start, circles.stop, pc, pr, float(peer_margin),
+                      keep)
     return circles.take(keep)
 
 

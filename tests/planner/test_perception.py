@@ -282,26 +282,6 @@ def test_drop_peers_drops_exactly_the_circles_on_a_peer():
     assert len(part) == len(circles)
 
 
-def test_a_wall_in_front_of_a_peer_is_kept():
-    """The walls are segments: a peer right behind one is within `peer_margin` of the wall's
-    returns. Those stop before their rays would reach the peer's disc, so they stay a wall;
-    the peer's own outline, seen in the open, is still dropped."""
-    pose = (0.0, 0.3, 0.0)
-    wall = ((-0.15, 0.0), (0.15, 0.0))  # 0.3 m long, 0.1 m in front of the peer's disc
-    behind, open_ = ((0.0, -0.25), 0.15), ((2.0, 0.3), 0.15)
-    ranges = scan(pose, [open_], [wall])
-    cl = clusters_of(ranges, pose)
-    circles = cover_clusters(cl, fit_circles(cl, max_fit_radius=0.5), 0.6)
-    peers = np.array([behind[0], open_[0]]), np.array([behind[1], open_[1]])
-    on_wall = np.abs(circles.center[:, 0]) < 0.3
-    i = int(np.flatnonzero(on_wall)[0])
-    points = cl.points[circles.start[i]:circles.stop[i]]
-    assert on_wall.sum() == 1 and len(circles) == 2
-    assert (np.hypot(*(points - behind[0]).T) - behind[1]).max() <= 0.15  # all in the margin
-    kept = drop_peers(circles, cl, *peers)
-    np.testing.assert_array_equal(kept.center, circles.center[on_wall])
-
-
 def test_keep_nearest_keeps_the_max_circles_smallest_gaps_nearest_first():
     cl = clusters_of(scan(POSE, [C1, C2], [WALL]))
     circles = cover_clusters(cl, fit_circles(cl, max_fit_radius=0.5), 1.0)
