@@ -136,8 +136,8 @@ class WaypointConfig:
     `planner.lanes`): in a corridor the aim and those waypoints move to the right of the way by
     the robot's radius + the regions' safety margin + `lane_gap`, less where a lidar circle is
     nearer on that side, so robots meeting head-on pass side by side (False, the default: the
-    scenario's points; two robots swapping the ends of a 1 m corridor stood nose to nose; on
-    in the sparse maze it gained nothing and brought contacts, docs/decisions.md)."""
+    scenario's points; two robots swapping the ends of a 1 m corridor stood nose to nose; turned
+    on, the sparse maze gained nothing and had contacts, docs/decisions.md)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import mrenv
+from mrenv.errors import ConfigError
 from planner import PlannerConfig, make_policies
 from planner.lanes import KeepRight, NoLanes, free_along, make_lanes
 from planner.targets import Target, TimedPath
@@ -98,6 +99,13 @@ def test_without_lanes_the_scenario_points_stay() -> None:
     assert isinstance(make_lanes(False, 0.05, 0.05), NoLanes)
     assert PlannerConfig.paper().waypoints.keep_right is False
     assert PlannerConfig().waypoints.keep_right is False  # measured, not kept in best
+
+
+@pytest.mark.parametrize("bad", [{"keep_right": 1}, {"keep_right": "yes"}, {"lane_gap": -0.1},
+                                 {"lane_gap": math.inf}])
+def test_bad_lane_options_are_refused(bad) -> None:
+    with pytest.raises(ConfigError, match=next(iter(bad))):
+        PlannerConfig().replace(waypoints=bad)
 
 
 def straight_corridor(self, rng):  # noqa: ARG001 - Maze.draw_layout's signature
