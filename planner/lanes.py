@@ -34,7 +34,7 @@ import numpy as np
 from planner.observation import EgoObservation
 from planner.targets import Target
 
-__all__ = ["KeepRight", "NoLanes", "free_along", "make_lanes"]
+__all__ = ["KeepRight", "NoLanes", "free_along", "lane_point", "lane_vertex", "make_lanes"]
 
 
 def free_along(q: np.ndarray, n: np.ndarray, circles: np.ndarray, inflate: float) -> float:
@@ -68,6 +68,33 @@ class NoLanes:
         return target
 
 
+def lane_point(q: np.ndarray, n: np.ndarray, offset: float, circles: np.ndarray, radius: float,
+               stretch: float = 1.0) -> np.ndarray:
+    """q moved `offset * stretch` along the unit vector n, less where a circle grown by `radius`
+    is nearer; only where the free width across (between the grown circles on both sides) holds
+    two lanes and no more than two lanes and a robot. `stretch` >= 1: n crosses the way at a
+    slant (a turn's bisector), which lengthens every width by that much."""
+    right = free_along(q, n, circles, radius)
+    width = right + free_along(q, -n, circles, radius)
+    if not 2.0 * offset <= width / stretch <= 2.0 * (offset + radius):
+        return q
+    return q + min(offset * stretch, right) * n
+
+
+def lane_vertex(q: np.ndarray, u_in: np.ndarray, u_out: np.ndarray, offset: float,
+                circles: np.ndarray, radius: float) -> np.ndarray:
+    """The lane's point for the path vertex q between the unit legs u_in and u_out."""
+    n_in = right_of(u_in)
+    b = n_in + right_of(u_out)
+    nb = math.hypot(b[0], b[1])
+    if nb < 1e-6:  # the path turns straight back: no side to keep
+        return q
+    b = b / nb
+    # the offset lines of the two legs meet offset / cos(half the turn) along the bisector
+    cos_half = max(float(b @ n_in), 0.5)
+    return lane_point(q, b, offset, circles, radius, 1.0 / cos_half)
+
+
 class KeepRight:
     """The target's points moved to the right of the way by the robot's radius +
     `safety_margin` + `gap` (module docstring): two robots in opposite lanes pass 2 `gap` clear
@@ -75,32 +102,6 @@ class KeepRight:
 
     def __init__(self, gap: float, safety_margin: float) -> None:
         self.gap, self.safety_margin = float(gap), float(safety_margin)
-
-    @staticmethod
-    def along_normal(q: np.ndarray, n: np.ndarray, offset: float, circles: np.ndarray,
-                     radius: float, stretch: float = 1.0) -> np.ndarray:
-        """q moved `offset * stretch` along the unit vector n, less where a grown circle is
-        nearer; only where the free width across (between the grown circles on both sides)
-        holds two lanes and no more than two lanes and a robot. `stretch` >= 1: n crosses the
-        way at a slant (a turn's bisector), which lengthens every width by that much."""
-        right = free_along(q, n, circles, radius)
-        width = right + free_along(q, -n, circles, radius)
-        if not 2.0 * offset <= width / stretch <= 2.0 * (offset + radius):
-            return q
-        return q + min(offset * stretch, right) * n
-
-    def lane_vertex(self, q: np.ndarray, u_in: np.ndarray, u_out: np.ndarray, offset: float,
-                    circles: np.ndarray, radius: float) -> np.ndarray:
-        """The lane's point for the path vertex q between the unit legs u_in and u_out."""
-        n_in = right_of(u_in)
-        b = n_in + right_of(u_out)
-        nb = math.hypot(b[0], b[1])
-        if nb < 1e-6:  # the path turns straight back: no side to keep
-            return q
-        b = b / nb
-        # the offset lines of the two legs meet offset / cos(half the turn) along the bisector
-        cos_half = max(float(b @ n_in), 0.5)
-        return self.along_normal(q, b, offset, circles, radius, 1.0 / cos_half)
 
     def __call__(self, ego: EgoObservation, target: Target, circles: np.ndarray) -> Target:
         offset = ego.radius + self.safety_margin + self.gap
@@ -114,10 +115,10 @@ class KeepRight:
         inside = []
         for k, (xy, t) in enumerate(target.inside):
             u_out = unit[k + 1] if k + 1 < len(unit) else unit[k]
-            inside.append((self.lane_vertex(np.asarray(xy, dtype=np.float64), unit[k], u_out,
-                                            offset, circles, ego.radius), t))
-        point = np.asarray(target.point, dtype=np.float64)
+            inside.append((lane_vertex(xy, unit[k], u_out, offset, circles, ego.radius), t))
+        point = target.point
         if not target.stop and len(unit):
+            # the direction of the path's segment the aim lies on, else towards the aim
             rel = point - path[:-1]
             s = np.clip((rel * unit).sum(axis=1), 0.0, length)
             off = np.hypot(*(rel - s[:, None] * unit).T)
@@ -125,7 +126,7 @@ class KeepRight:
             d = unit[k] if off[k] < 0.1 else point - path[0]
             nd = math.hypot(d[0], d[1])
             if nd > 1e-9:
-                point = self.along_normal(point, right_of(d / nd), offset, circles, ego.radius)
+                point = lane_point(point, right_of(d / nd), offset, circles, ego.radius)
         return Target(point, target.stop, tuple(inside))
 
 
