@@ -265,7 +265,10 @@ class DeadlockConfig:
     the left is clearer. The waypoint terms are dropped while it escapes unless
     `waypoints_while_escaping` (they pull the plan back into the block: a swap of 6 stood
     still with them). An angle past a right angle (1.6 rad) also opens the gaps a ring of
-    robots needs to turn (at 0.8 rad the ring only pressed inward)."""
+    robots needs to turn (at 0.8 rad the ring only pressed inward). A robot is waiting, not
+    stuck, while it could still reach its next waypoint by the stamp at `waiting_speed` times
+    its top speed (0: never): a robot queued behind one that holds its own schedule then waits
+    for it instead of swerving out of the lane (docs/decisions.md)."""
 
     rule: DeadlockRule = "right_hand"
     time: float = 0.5
@@ -273,10 +276,12 @@ class DeadlockConfig:
     wall_aware: bool = True
     wall_clearance: float = 0.5
     waypoints_while_escaping: bool = False
+    waiting_speed: float = 0.5
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, positive=("time",), non_negative=("angle", "wall_clearance"))
+        _check_numbers(self, positive=("time",), non_negative=("angle", "wall_clearance",
+                                                                "waiting_speed"))
 
 
 @dataclass(frozen=True)

@@ -141,9 +141,21 @@ def clearance(p: np.ndarray, d: np.ndarray, circles: np.ndarray) -> float:
     return float((np.hypot(circles[:, 0] - q[0], circles[:, 1] - q[1]) - circles[:, 2]).min())
 
 
+def on_schedule(waypoints: Waypoints, position: np.ndarray, speed: float) -> bool:
+    """Whether the next waypoint (the first valid one) can still be reached by its stamp at
+    `speed`: it is not overdue and its distance over its time left is below `speed`."""
+    valid = np.flatnonzero(waypoints.valid)
+    if not len(valid):
+        return False
+    left = float(waypoints.time_left[valid[0]])
+    gap = waypoints.points[valid[0]] - position
+    return left > 0.0 and math.hypot(gap[0], gap[1]) < speed * left
+
+
 class RightHandRule:
     """Right-hand rule (ours): a robot nearly still (< 10 % of its top speed) for `time` while
-    its target is over a metre away aims `angle` to the side of its target for `time`.
+    its target is over a metre away, and not merely waiting (`on_schedule` at `waiting_speed`
+    times its top speed), aims `angle` to the side of its target for `time`.
 
     The side is the right, so robots that all turn right circulate instead of pushing against
     each other's regions; with `wall_aware` it is the left when an obstacle circle comes within
@@ -169,7 +181,8 @@ class RightHandRule:
         p, v, tgt, now = ego.position, ego.velocity, target.point, ego.time
         far = math.hypot(tgt[0] - p[0], tgt[1] - p[1]) > 1.0
         slow = math.hypot(v[0], v[1]) < 0.1 * ego.max_speed
-        if not (far and slow):
+        waiting = on_schedule(ego.waypoints, p, cfg.waiting_speed * ego.max_speed)
+        if not (far and slow) or waiting:
             self.moving_since = now
         if now < self.escape_until:
             pass

@@ -14,7 +14,7 @@ from mrenv.render import Overlay
 from planner import Plan, PlannerConfig, QPPlanner, make_policies
 from planner.observation import decode
 from planner.qp import QPResult, QPStatus
-from planner.targets import RightHandRule, Target, TimedPath, make_deadlock_rule
+from planner.targets import RightHandRule, Target, TimedPath, make_deadlock_rule, on_schedule
 
 NUM_RAYS = 64
 RANGE = 6.0
@@ -515,6 +515,46 @@ def test_right_hand_rule_after_deadlock_time() -> None:
     assert off.aim(stuck(layout, 100.0), target, none) is target
 
 
+def test_on_schedule_reads_the_next_waypoints_distance_and_time_left() -> None:
+    """Reachable by its stamp at the given speed: 2 m with 5 s left needs 0.4 m/s."""
+    layout = standalone_layout()
+
+    def wps(goal_time: float, goal=(2.0, 0.0)):
+        return decode(make_obs(layout, goal=goal, goal_time=goal_time), layout).waypoints
+
+    assert on_schedule(wps(5.0), np.zeros(2), 0.5)
+    assert not on_schedule(wps(5.0), np.zeros(2), 0.4)  # exactly 0.4 m/s needed: not below
+    assert not on_schedule(wps(1.0), np.zeros(2), 1.0)  # needs 2 m/s
+    assert not on_schedule(wps(-1.0), np.zeros(2), 100.0)  # overdue
+    assert on_schedule(wps(1.0), np.array([1.9, 0.0]), 1.0)  # 0.1 m from it
+    none = wps(5.0)
+    none = type(none)(none.points, none.time_left, np.zeros_like(none.valid))
+    assert not on_schedule(none, np.zeros(2), 100.0)
+
+
+def test_a_robot_on_schedule_waits_instead_of_escaping() -> None:
+    """Still, its target far, but able to reach its next waypoint by the stamp at
+    `waiting_speed` times its top speed: it waits (a queue), and escapes `deadlock.time` after
+    that is no longer so; with `waiting_speed=0` it escapes after `deadlock.time` as before."""
+    cfg = PlannerConfig.best().deadlock
+    layout = standalone_layout()  # a Firefly: 2 m/s, so 1 m/s at waiting_speed 0.5
+    target, none = Target(np.array([4.0, 0.0]), False, ()), np.zeros((0, 3))
+    dt, due = 0.04, 10.0  # the goal 6 m away is due at 10 s: 1 m/s is needed from 4 s on
+    wait = int(np.ceil(cfg.time / dt - 1e-9))
+
+    def first_escape(config) -> int:
+        rule = RightHandRule(config)
+        for k in range(300):
+            ego = decode(make_obs(layout, time=k * dt, goal_time=due - k * dt), layout)
+            if not np.allclose(rule.aim(ego, target, none).point, target.point):
+                return k
+        return -1
+
+    assert abs(first_escape(cfg) - (round(4.0 / dt) + wait)) <= 1  # float32 stamps
+    eager = PlannerConfig.best().replace(deadlock={"waiting_speed": 0.0}).deadlock
+    assert first_escape(eager) == wait
+
+
 @pytest.mark.parametrize("wall_aware", [True, False])
 def test_right_hand_rule_turns_left_when_a_wall_is_on_the_right(wall_aware: bool) -> None:
     """A lidar circle next to the right-turned aim (1 m ahead) makes the stuck robot turn
@@ -538,11 +578,11 @@ def test_the_rule_advances_once_per_cycle() -> None:
     """The deadlock state moves only in `act` (building the QP again must not change it)."""
     layout = standalone_layout()
     planner = QPPlanner("robot_0", layout, PlannerConfig.best().replace(deadlock={"time": 0.2}))
-    for k in range(8):
-        planner.act(make_obs(layout, time=0.04 * k, goal=(4.0, 0.0)))
+    for k in range(8):  # the goal due in 1 s: late, so stuck rather than waiting
+        planner.act(make_obs(layout, time=0.04 * k, goal=(4.0, 0.0), goal_time=1.0))
     assert planner.deadlock.escaping
     until = planner.deadlock.escape_until
-    ego = decode(make_obs(layout, time=0.32, goal=(4.0, 0.0)), layout)
+    ego = decode(make_obs(layout, time=0.32, goal=(4.0, 0.0), goal_time=1.0), layout)
     planner.builder.build(ego, Target(np.array([4.0, 0.0]), False, ()), np.zeros((0, 3)),
                           planner.regions.build(ego, np.zeros((0, 3)), None), None, None)
     assert planner.deadlock.escape_until == until

@@ -35,7 +35,8 @@ def before() -> PlannerConfig:
         regions={"obstacle_normals": "position", "overlap_margin": 1e-3, "slide": "none"},
         perception={"memory": 0.0, "bridge_rays": 0, "lost_peers": False,
                     "wall_end_memory": 0.0},
-        deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True},
+        deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True,
+                  "waiting_speed": 0.0},
         guidance={"mode": "none"})
 
 
