@@ -181,8 +181,9 @@ class RightHandRule:
         p, v, tgt, now = ego.position, ego.velocity, target.point, ego.time
         far = math.hypot(tgt[0] - p[0], tgt[1] - p[1]) > 1.0
         slow = math.hypot(v[0], v[1]) < 0.1 * ego.max_speed
-        waiting = on_schedule(ego.waypoints, p, cfg.waiting_speed * ego.max_speed)
-        if not (far and slow) or waiting:
+        # the schedule is read only for a robot that looks stuck
+        if not (far and slow and not on_schedule(ego.waypoints, p,
+                                                 cfg.waiting_speed * ego.max_speed)):
             self.moving_since = now
         if now < self.escape_until:
             pass
