@@ -117,7 +117,7 @@ class CostConfig:
     q_obs: float = 1.0
     k_p: float = 4.0
     obstacle_threshold: float = 0.75
-    q_acc_continuity: float = 1.0
+    q_acc_continuity: float = 0.0
 
     def __post_init__(self) -> None:
         _check_numbers(self, positive=("k_p",),
@@ -379,7 +379,6 @@ SECTIONS: dict[str, type] = {
 _PAPER: dict[str, dict[str, Any]] = {
     "trajectory": {"initial_acceleration": "measured",
                    "diff_drive_initial_acceleration": "measured", "limit_norm": "box"},
-    "costs": {"q_acc_continuity": 0.0},
     "waypoints": {"mode": "equality", "target": "beyond_horizon"},
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
                 "obstacle_normals": "position", "overlap_margin": 1e-3},

@@ -433,7 +433,7 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("regions", "obstacle_normals"), ("regions", "overlap_margin"),
                     ("perception", "memory"), ("perception", "bridge_rays"),
                     ("perception", "lost_peers"), ("perception", "wall_end_memory"),
-                    ("guidance", "mode"), ("costs", "q_acc_continuity")}
+                    ("guidance", "mode")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory
@@ -644,7 +644,7 @@ def test_the_continuity_weight_pulls_the_initial_acceleration_to_the_previous_pl
         return (pol.basis.evaluate(pol.last_plan.coeffs, [0.0], 2)[0],
                 pol.basis.evaluate(first, [0.04], 2)[0])
 
-    a0, before = two_cycles(PlannerConfig().replace(costs={"q_acc_continuity": 0.0}))
+    a0, before = two_cycles(PlannerConfig())
     assert np.linalg.norm(a0 - before) > 0.5 and a0[1] > 0.5
     a0, before = two_cycles(PlannerConfig().replace(costs={"q_acc_continuity": 1e4}))
     np.testing.assert_allclose(a0, before, atol=0.05)
