@@ -17,7 +17,7 @@ from planner.kernels import unseen
 from planner.lost_peers import make_lost_peers
 from planner.observation import EgoObservation
 from planner.perception import CircleFits, ScanClusters, scan_circles_and_fits
-from planner.wall_ends import WallEndMemory
+from planner.wall_ends import PEER_LAG, PEER_MARGIN, WallEndMemory
 
 _NO_POINTS = np.zeros((0, 2))
 
@@ -29,6 +29,20 @@ def scan_pose(ego: EgoObservation) -> tuple[np.ndarray, float]:
     if age > 0.0:
         return ego.position - ego.velocity * age, ego.heading - ego.omega * age
     return ego.position, ego.heading
+
+
+def peer_discs(ego: EgoObservation) -> tuple[np.ndarray, np.ndarray]:
+    """The heard peers' discs whose returns are theirs, not obstacles: centres (2P, 2) where
+    each was heard and brought to the scan's time (a moving peer's outline lies ahead of its
+    last message), radii (2P,) grown by its speed times `PEER_LAG`; the returns within
+    `PEER_MARGIN` of one are dropped (`perception.drop_peers`, the wall ends)."""
+    peers = ego.peers
+    have = peers.present
+    v = peers.velocities[have]
+    lead = (peers.ages[have] - ego.lidar_age)[:, None] * v
+    grown = peers.radii[have] + PEER_LAG * np.hypot(v[:, 0], v[:, 1])
+    return (np.vstack((peers.positions[have], peers.positions[have] + lead)),
+            np.concatenate((grown, grown)))
 
 
 def nearest(circles: np.ndarray, position: np.ndarray, k: int) -> np.ndarray:
@@ -106,13 +120,7 @@ class WallEndCircles:
     def __call__(self, ego: EgoObservation, circles: np.ndarray, found: np.ndarray,
                  clusters: ScanClusters, fits: CircleFits, scan_heading: float) -> np.ndarray:
         """`circles` (M, 3) and the remembered ends; `found`: this scan's own circles."""
-        peers = ego.peers
-        have = peers.present
-        # the peers as heard and brought to the scan's time: a moving peer's outline lies
-        # ahead of its last message
-        lead = (peers.ages[have] - ego.lidar_age)[:, None] * peers.velocities[have]
-        pc = np.vstack((peers.positions[have], peers.positions[have] + lead))
-        pr = np.concatenate((peers.radii[have], peers.radii[have]))
+        pc, pr = peer_discs(ego)
         ends = self.memory(ego.time - ego.lidar_age, ego.position, clusters, fits, ego.lidar,
                            scan_heading, found, pc, pr)
         if not len(ends):
@@ -155,13 +163,14 @@ class LidarObstacles:
 
     def __call__(self, ego: EgoObservation) -> tuple[EgoObservation, np.ndarray]:
         """`ego` with its lost peers among its peers, and the obstacle circles."""
-        cfg, peers = self.cfg, ego.peers
+        cfg = self.cfg
         scan_p, scan_heading = scan_pose(ego)
+        pc, pr = peer_discs(ego)
         circles, clusters, fits = scan_circles_and_fits(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
-            peer_positions=peers.positions[peers.present], peer_radii=peers.radii[peers.present],
-            max_circles=cfg.max_circles, bridge=cfg.bridge_rays,
+            peer_positions=pc, peer_radii=pr, max_circles=cfg.max_circles,
+            peer_margin=PEER_MARGIN, bridge=cfg.bridge_rays,
         )
         ego, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
         found = (np.column_stack((circles.center, circles.radius)) if len(circles)

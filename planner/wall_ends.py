@@ -29,12 +29,19 @@ import numpy as np
 from planner import kernels
 from planner.perception import CircleFits, ScanClusters, _is_full_circle
 
-__all__ = ["PEER_MARGIN", "STUB", "WallEndMemory", "WallEnds", "occluding_ends", "sweep_order"]
+__all__ = ["PEER_LAG", "PEER_MARGIN", "STUB", "WallEndMemory", "WallEnds", "occluding_ends",
+           "sweep_order"]
 
 STUB = 0.3
 """How much of the seen surface behind an end is kept (m): a ray through it frees the end."""
-PEER_MARGIN = 0.15
-"""An end this near a peer's disc is the peer's outline (as `perception.drop_peers`)."""
+PEER_MARGIN = 0.05
+"""An end or a return this near a peer's disc is the peer's outline (`obstacles.peer_discs`
+grows each disc by the peer's speed times `PEER_LAG` as well). It was 0.15 m: a wall end 0.15 m
+beyond a still peer's disc (robots jammed at a maze corner) was dropped as the peer's, and a
+robot beside it touched the end (docs/decisions.md)."""
+PEER_LAG = 0.1
+"""Seconds of a peer's speed by which its disc grows for the outline test: its returns lie
+where it was at the scan, which its message and the scan's ages place only approximately."""
 _START = 0.01  # the stub starts this far beyond the end's circle: a ray just past frees nothing
 _TOL = 0.05  # a ray that ends within this of the stub may have hit it (m)
 

@@ -6,9 +6,10 @@ import numpy as np
 
 from planner import PlannerConfig, QPPlanner
 from planner.observation import decode
-from planner.perception import cluster_scan, fit_circles
-from planner.wall_ends import WallEndMemory, occluding_ends
-from tests.planner.test_perception import ANGLES, MAX_RANGE, STEP, ray_segment, scan
+from planner.obstacles import LidarObstacles, peer_discs
+from planner.perception import cluster_scan, fit_circles, scan_circles_and_fits
+from planner.wall_ends import PEER_LAG, WallEndMemory, occluding_ends
+from tests.planner.test_perception import ANGLES, MAX_RANGE, STEP, ray_circle, ray_segment, scan
 from tests.planner.test_policy import RANGE, make_obs, standalone_layout
 
 WALL = ((1.0, -1.0), (1.0, 1.0))  # a wall ahead of a sensor at the origin, heading 0
@@ -198,3 +199,44 @@ def test_a_lidar_in_another_ray_order_gives_the_same_ends() -> None:
         got.append(out[np.lexsort(out.T)])
     assert len(got[0]) == 2
     np.testing.assert_allclose(got[1], got[0])
+
+
+def test_a_post_beside_a_still_peer_is_an_obstacle_and_the_peer_is_not() -> None:
+    """Known answer: a post (r 0.06 m) stands 0.03 m beyond a still peer's disc, as a wall end
+    beside a robot of a jam. Every return of the post lies within 0.15 m of the peer's disc, the
+    outline test's old margin, which dropped the post with the peer (a robot touched such an
+    end in the sparse maze). Now a still peer's outline is its disc + `PEER_MARGIN`: the post
+    is kept (its returns covered by a circle), and no circle stands on the peer alone."""
+    layout = standalone_layout()
+    peer, peer_r = np.array([1.0, 0.0]), 0.33
+    post, post_r = np.array([1.0, peer_r + 0.03 + 0.06]), 0.06
+    angles = np.asarray(layout.ray_angles)
+    d = np.column_stack((np.cos(angles), np.sin(angles)))
+    o = np.zeros(2)
+    ranges = np.minimum(ray_circle(o, d, peer, peer_r), ray_circle(o, d, post, post_r))
+    ranges = np.minimum(ranges, RANGE)
+    ego = decode(make_obs(layout, lidar=ranges, peers=[(*peer, 0.0, 0.0)]), layout)
+    pc, pr = peer_discs(ego)
+    np.testing.assert_allclose(pc, [peer, peer])  # still: heard = at the scan's time
+    np.testing.assert_allclose(pr, [peer_r, peer_r])
+    on_post = np.isclose(np.hypot(*(o + ranges[:, None] * d - post).T), post_r)
+    assert on_post.sum() >= 1
+    hits = ranges[on_post][:, None] * d[on_post]
+    assert np.all(np.hypot(*(hits - peer).T) - peer_r < 0.15)  # the old margin's catch
+    circles, clusters, _ = scan_circles_and_fits(ranges, angles, RANGE, o, 0.0,
+                                                 peer_positions=pc, peer_radii=pr,
+                                                 peer_margin=0.15)
+    assert not len(circles)  # the old test: post and peer both gone
+    _, found = LidarObstacles(PlannerConfig().perception, angles, RANGE)(ego)
+    # (circle, return): every return of the post in a circle, no circle on the peer alone
+    inside = (np.hypot(*(found[:, None, :2] - hits[None, :, :]).T).T
+              <= found[:, 2][:, None] + 1e-9)
+    assert inside.any(axis=0).all() and inside.any(axis=1).all()
+    # a peer moving at 1 m/s, heard 0.1 s ago: its disc also where it is at the scan's time,
+    # grown by its speed times the lag
+    moving = make_obs(layout, lidar=ranges, peers=[(*peer, 1.0, 0.0)])
+    rows = layout.unpack(moving)
+    rows["peers"][0, -1] = 0.1
+    pc, pr = peer_discs(decode(layout.pack(rows), layout))
+    np.testing.assert_allclose(pc, [peer, peer + [0.1, 0.0]])
+    np.testing.assert_allclose(pr, peer_r + PEER_LAG * 1.0)
