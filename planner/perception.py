@@ -28,7 +28,9 @@ stages, each a public function with a small frozen result; their loops are compi
    ``max_cluster_length = 0`` keeps one circle per cluster (the paper).
    Every circle covers all the points it was made from.
 4. `drop_peers`. A circle all of whose points lie within ``peer_margin`` of a known peer's disc
-   is dropped: peers are handled by hyperplanes (section V-C).
+   is dropped: peers are handled by hyperplanes (section V-C). The planner passes the discs
+   of `obstacles.peer_discs` and `wall_ends.PEER_MARGIN` (0.05 m): a wider margin took a wall
+   end beside a still peer for the peer's outline.
 5. `keep_nearest`. The ``max_circles`` circles nearest to the sensor (by gap to their
    boundary), nearest first.
 """
