@@ -120,7 +120,7 @@ class WallEndCircles:
     def __call__(self, ego: EgoObservation, circles: np.ndarray, found: np.ndarray,
                  clusters: ScanClusters, fits: CircleFits, scan_heading: float) -> np.ndarray:
         """`circles` (M, 3) and the remembered ends; `found`: this scan's own circles."""
-        pc, pr = peer_discs(ego)
+        pc, pr = peer_discs(ego)  # ego's peers now hold the lost ones the lidar follows too
         ends = self.memory(ego.time - ego.lidar_age, ego.position, clusters, fits, ego.lidar,
                            scan_heading, found, pc, pr)
         if not len(ends):

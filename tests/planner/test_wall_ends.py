@@ -223,9 +223,8 @@ def test_a_post_beside_a_still_peer_is_an_obstacle_and_the_peer_is_not() -> None
     assert on_post.sum() >= 1
     hits = ranges[on_post][:, None] * d[on_post]
     assert np.all(np.hypot(*(hits - peer).T) - peer_r < 0.15)  # the old margin's catch
-    circles, clusters, _ = scan_circles_and_fits(ranges, angles, RANGE, o, 0.0,
-                                                 peer_positions=pc, peer_radii=pr,
-                                                 peer_margin=0.15)
+    circles, _, _ = scan_circles_and_fits(ranges, angles, RANGE, o, 0.0, peer_positions=pc,
+                                          peer_radii=pr, peer_margin=0.15)
     assert not len(circles)  # the old test: post and peer both gone
     _, found = LidarObstacles(PlannerConfig().perception, angles, RANGE)(ego)
     # (circle, return): every return of the post in a circle, no circle on the peer alone
