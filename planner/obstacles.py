@@ -118,9 +118,11 @@ class WallEndCircles:
         self.memory.reset()
 
     def __call__(self, ego: EgoObservation, circles: np.ndarray, found: np.ndarray,
-                 clusters: ScanClusters, fits: CircleFits, scan_heading: float) -> np.ndarray:
-        """`circles` (M, 3) and the remembered ends; `found`: this scan's own circles."""
-        pc, pr = peer_discs(ego)  # ego's peers now hold the lost ones the lidar follows too
+                 clusters: ScanClusters, fits: CircleFits, scan_heading: float,
+                 discs: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """`circles` (M, 3) and the remembered ends; `found`: this scan's own circles;
+        `discs`: `peer_discs` of `ego` (its heard and lost peers)."""
+        pc, pr = discs
         ends = self.memory(ego.time - ego.lidar_age, ego.position, clusters, fits, ego.lidar,
                            scan_heading, found, pc, pr)
         if not len(ends):
@@ -165,15 +167,18 @@ class LidarObstacles:
         """`ego` with its lost peers among its peers, and the obstacle circles."""
         cfg = self.cfg
         scan_p, scan_heading = scan_pose(ego)
-        pc, pr = peer_discs(ego)
+        heard = peer_discs(ego)
         circles, clusters, fits = scan_circles_and_fits(
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
-            peer_positions=pc, peer_radii=pr, max_circles=cfg.max_circles,
+            peer_positions=heard[0], peer_radii=heard[1], max_circles=cfg.max_circles,
             peer_margin=PEER_MARGIN, bridge=cfg.bridge_rays,
         )
-        ego, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
+        followed, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
+        # the wall ends test the lost peers the lidar follows too (when it added some)
+        discs = heard if followed is ego else peer_discs(followed)
         found = (np.column_stack((circles.center, circles.radius)) if len(circles)
                  else np.zeros((0, 3)))
-        kept = self.memory(ego, found, clusters.points)
-        return ego, self.wall_ends(ego, kept, found, clusters, fits, scan_heading)
+        kept = self.memory(followed, found, clusters.points)
+        return followed, self.wall_ends(followed, kept, found, clusters, fits, scan_heading,
+                                        discs)

@@ -169,14 +169,24 @@ class QPPlanner:
         self.stacks = (holonomic, holonomic
                        if traj.diff_drive_initial_acceleration == traj.initial_acceleration
                        else self._qp_stack(traj.diff_drive_initial_acceleration, parts))
-        # the holonomic robot's, by name (what tests and diagnostics reach for)
-        self.builder, self.solver, self.ladder = (holonomic.builder, holonomic.solver,
-                                                  holonomic.ladder)
         self.trackers = (HolonomicTracker(self.basis, self.dt, cfg.tracking),
                          make_diff_drive_tracker(self.basis, self.dt, cfg.tracking,
                                                  cfg.solver.backend))
         self.last_plan: Plan | None = None
         self.last_accepted: tuple[float, np.ndarray] | None = None  # time, coeffs of a solve
+
+    # the holonomic robot's QP by name (what tests and diagnostics reach for)
+    @property
+    def builder(self) -> QPBuilder:
+        return self.stacks[False].builder
+
+    @property
+    def solver(self) -> TrajectorySolver:
+        return self.stacks[False].solver
+
+    @property
+    def ladder(self) -> FallbackLadder:
+        return self.stacks[False].ladder
 
     def _qp_stack(self, initial_acceleration: InitialAcceleration,
                   parts: tuple[WaypointTerm, RegionRows, DerivativeLimits]) -> QPStack:

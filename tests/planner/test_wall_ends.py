@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mrenv.sensors import PEER_COLS
 from planner import PlannerConfig, QPPlanner
 from planner.observation import decode
 from planner.obstacles import LidarObstacles, peer_discs
@@ -235,7 +236,7 @@ def test_a_post_beside_a_still_peer_is_an_obstacle_and_the_peer_is_not() -> None
     # grown by its speed times the lag
     moving = make_obs(layout, lidar=ranges, peers=[(*peer, 1.0, 0.0)])
     rows = layout.unpack(moving)
-    rows["peers"][0, -1] = 0.1
+    rows["peers"][0, PEER_COLS["age"]] = 0.1
     pc, pr = peer_discs(decode(layout.pack(rows), layout))
     np.testing.assert_allclose(pc, [peer, peer + [0.1, 0.0]])
     np.testing.assert_allclose(pr, peer_r + PEER_LAG * 1.0)
