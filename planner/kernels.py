@@ -109,6 +109,98 @@ def anchor_planes(circles, anchors, ego_radius, ref, cur, has_cur, margin, A, b,
             relaxed[s, j0 + m] = False
 
 
+@numba.njit(nt.UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8, f8), **_JIT)
+def _disc_span(qx, qy, nx, ny, cx, cy, rho):  # pragma: no cover - compiled
+    """Where the ray q + s n enters and leaves the disc (c, rho); (inf, -inf) if it misses."""
+    dx, dy = cx - qx, cy - qy
+    along = dx * nx + dy * ny
+    gap2 = rho * rho - (dx * dx + dy * dy - along * along)
+    if gap2 <= 0.0:
+        return np.inf, -np.inf
+    half = math.sqrt(gap2)
+    return along - half, along + half
+
+
+@numba.njit(f8(R1, R1, R2, f8), **_JIT)
+def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
+    """`lanes.free_along`: the distance along the ray q + s n (unit n) to the first obstacle
+    grown by `inflate` whose far side lies ahead; rows are circles (x, y, r) or, with 8
+    columns, capsules (x, y, r, ax, ay, bx, by, t)."""
+    best = np.inf
+    capsules = rows.shape[1] >= 8
+    for m in range(rows.shape[0]):
+        if not capsules:
+            enter, leave = _disc_span(q[0], q[1], n[0], n[1], rows[m, 0], rows[m, 1],
+                                      rows[m, 2] + inflate)
+        else:
+            rho = rows[m, 7] + inflate
+            ax, ay, bx, by = rows[m, 3], rows[m, 4], rows[m, 5], rows[m, 6]
+            e1, l1 = _disc_span(q[0], q[1], n[0], n[1], ax, ay, rho)
+            e2, l2 = _disc_span(q[0], q[1], n[0], n[1], bx, by, rho)
+            enter, leave = min(e1, e2), max(l1, l2)
+            hx, hy = bx - ax, by - ay
+            length = math.hypot(hx, hy)
+            if length > TINY:  # the rectangle: the segment grown by rho across
+                ux, uy = hx / length, hy / length
+                lo_s, hi_s = -np.inf, np.inf
+                for wx, wy, lo, hi in ((ux, uy, 0.0, length), (-uy, ux, -rho, rho)):
+                    x0 = (q[0] - ax) * wx + (q[1] - ay) * wy
+                    dx = n[0] * wx + n[1] * wy
+                    if abs(dx) < 1e-12:
+                        if x0 < lo or x0 > hi:
+                            lo_s, hi_s = np.inf, -np.inf
+                        continue
+                    t0, t1 = (lo - x0) / dx, (hi - x0) / dx
+                    lo_s, hi_s = max(lo_s, min(t0, t1)), min(hi_s, max(t0, t1))
+                if lo_s <= hi_s:
+                    enter, leave = min(enter, lo_s), max(leave, hi_s)
+        if leave > 0.0 and enter < best:  # an obstacle wholly behind q does not bound the way
+            best = enter
+    return max(best, 0.0)
+
+
+@numba.njit(nt.void(R2, R2, W3), **_JIT)
+def segment_points(points, caps, out):  # pragma: no cover - compiled
+    """out[s, m]: the point of capsule m's segment (`caps` rows x, y, r, ax, ay, bx, by, t)
+    nearest to points[s] (`points` (S, 2), `out` (S, M, 2))."""
+    for m in range(caps.shape[0]):
+        ax, ay = caps[m, 3], caps[m, 4]
+        hx, hy = caps[m, 5] - ax, caps[m, 6] - ay
+        h2 = hx * hx + hy * hy
+        for k in range(points.shape[0]):
+            s = 0.0
+            if h2 > TINY * TINY:
+                s = min(max(((points[k, 0] - ax) * hx + (points[k, 1] - ay) * hy) / h2, 0.0),
+                        1.0)
+            out[k, m, 0], out[k, m, 1] = ax + s * hx, ay + s * hy
+
+
+@numba.njit(nt.void(R2, R1, RI1, RI1, RB1, R2, R1, f8, W2), **_JIT)
+def piece_capsules(P, ranges, start, stop, round_, center, radius, ray_step, out
+                   ):  # pragma: no cover - compiled
+    """out[m] = (ax, ay, bx, by, t): piece m (points P[start[m]:stop[m]]) as the segment
+    between its end points grown by t, the farthest point's distance from it plus half the ray
+    spacing at its range; a round piece (a fitted circle) keeps its circle (a = b = centre)."""
+    for m in range(start.shape[0]):
+        if round_[m]:
+            out[m, 0], out[m, 1] = center[m, 0], center[m, 1]
+            out[m, 2], out[m, 3] = center[m, 0], center[m, 1]
+            out[m, 4] = radius[m]
+            continue
+        i0, i1 = start[m], stop[m] - 1
+        ax, ay = P[i0, 0], P[i0, 1]
+        hx, hy = P[i1, 0] - ax, P[i1, 1] - ay
+        h2 = hx * hx + hy * hy
+        t = 0.0
+        for j in range(i0, i1 + 1):
+            s = 0.0
+            if h2 > TINY * TINY:
+                s = min(max(((P[j, 0] - ax) * hx + (P[j, 1] - ay) * hy) / h2, 0.0), 1.0)
+            d = math.hypot(P[j, 0] - ax - s * hx, P[j, 1] - ay - s * hy)
+            t = max(t, d + 0.5 * ray_step * ranges[j])
+        out[m, 0], out[m, 1], out[m, 2], out[m, 3], out[m, 4] = ax, ay, ax + hx, ay + hy, t
+
+
 @numba.njit(f8(f8, f8, f8, f8, f8, f8), **_JIT)
 def closest_gap(gx, gy, dx, dy, r_sum, T):  # pragma: no cover - compiled
     """Free gap (distance - r_sum) at the closest approach within [0, T] of two points

@@ -31,6 +31,7 @@ import math
 
 import numpy as np
 
+from planner import kernels
 from planner.observation import EgoObservation
 from planner.targets import Target
 
@@ -38,23 +39,13 @@ __all__ = ["KeepRight", "NoLanes", "free_along", "lane_point", "lane_vertex", "m
 
 
 def free_along(q: np.ndarray, n: np.ndarray, circles: np.ndarray, inflate: float) -> float:
-    """Distance from `q` along the unit vector `n` to the first circle (x, y, r) grown by
-    `inflate`: inf when the ray meets none, 0 when `q` lies inside one."""
+    """Distance from `q` along the unit vector `n` to the first obstacle grown by `inflate`:
+    a circle (x, y, r), or the capsule of a row (x, y, r, ax, ay, bx, by, t); inf when the ray
+    meets none, 0 when `q` lies inside one."""
     if len(circles) == 0:
         return math.inf
-    d = circles[:, :2] - q
-    along = d @ n
-    perp2 = (d * d).sum(axis=1) - along * along
-    rho2 = (circles[:, 2] + inflate) ** 2
-    hit = perp2 < rho2
-    if not hit.any():
-        return math.inf
-    half = np.sqrt(rho2[hit] - perp2[hit])
-    exit_ = along[hit] + half
-    ahead = exit_ > 0.0  # a circle wholly behind q does not bound the way
-    if not ahead.any():
-        return math.inf
-    return float(max((along[hit] - half)[ahead].min(), 0.0))
+    return kernels.free_along(np.asarray(q, dtype=np.float64), np.asarray(n, dtype=np.float64),
+                              circles, float(inflate))
 
 
 def right_of(u: np.ndarray) -> np.ndarray:

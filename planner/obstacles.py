@@ -4,6 +4,10 @@ and the peers no longer heard, followed in it, as peers (`planner.lost_peers`).
 A scan older than this cycle (the lidar slower than the planner, which the paper names as a cause
 of collisions) was taken from where the robot was `lidar_age` ago: the ranges are placed from
 that pose, extrapolated back with the robot's current velocity and yaw rate.
+
+Obstacles are rows (x, y, r) of circles, or, with `piece_shape='capsule'`, rows (x, y, r, ax, ay,
+bx, by, t): the circle and the capsule (the segment a b grown by t) of the same returns. Every
+stage reads the circle from the first three columns; the regions' faces support the capsule.
 """
 
 from __future__ import annotations
@@ -13,10 +17,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.config import PerceptionConfig
-from planner.kernels import unseen
+from planner.kernels import piece_capsules, unseen
 from planner.lost_peers import make_lost_peers
 from planner.observation import EgoObservation
-from planner.perception import CircleFits, ScanClusters, scan_circles_and_fits
+from planner.perception import Circles, CircleFits, ScanClusters, scan_circles_and_fits
 from planner.wall_ends import PEER_LAG, PEER_MARGIN, WallEndMemory
 
 _NO_POINTS = np.zeros((0, 2))
@@ -45,6 +49,28 @@ def peer_discs(ego: EgoObservation) -> tuple[np.ndarray, np.ndarray]:
             np.concatenate((grown, grown)))
 
 
+def circle_rows(circles: Circles, clusters: ScanClusters, fits: CircleFits) -> np.ndarray:
+    """(M, 3) rows x, y, r."""
+    return (np.column_stack((circles.center, circles.radius)) if len(circles)
+            else np.zeros((0, 3)))
+
+
+def capsule_rows(circles: Circles, clusters: ScanClusters, fits: CircleFits) -> np.ndarray:
+    """(M, 8) rows x, y, r, ax, ay, bx, by, t: each piece's circle and capsule (a fitted
+    circle's capsule is the circle)."""
+    out = np.empty((len(circles), 5))
+    if len(circles):
+        piece_capsules(clusters.points, clusters.ranges, circles.start, circles.stop,
+                       fits.fitted[circles.cluster], circles.center, circles.radius,
+                       float(clusters.ray_step), out)
+    return np.column_stack((circles.center, circles.radius, out))
+
+
+def as_capsules(discs: np.ndarray) -> np.ndarray:
+    """(E, 3) circles as (E, 8) rows whose capsule is the circle (a = b = the centre)."""
+    return np.column_stack((discs, discs[:, :2], discs[:, :2], discs[:, 2]))
+
+
 def nearest(circles: np.ndarray, position: np.ndarray, k: int) -> np.ndarray:
     """Indices of the `k` circles (M, 3) with the smallest gap between `position` and their
     boundary, nearest first (ties keep their order)."""
@@ -63,10 +89,12 @@ class CircleMemory:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.cfg = config
+        self.columns = 8 if config.piece_shape == "capsule" else 3
         self.reset()
 
     def reset(self) -> None:
-        self._kept = np.zeros((0, 3))  # the last cycle's circles and when each was last seen
+        # the last cycle's obstacle rows and when each was last seen
+        self._kept = np.zeros((0, self.columns))
         self._kept_time = np.zeros(0)
 
     def __call__(self, ego: EgoObservation, circles: np.ndarray,
@@ -111,6 +139,7 @@ class WallEndCircles:
     def __init__(self, config: PerceptionConfig, ray_angles: np.ndarray,
                  lidar_range: float) -> None:
         self.max_circles = config.max_circles
+        self.rows = as_capsules if config.piece_shape == "capsule" else _as_circles
         self.memory = WallEndMemory(config.wall_end_memory, ray_angles, lidar_range,
                                     config.max_wall_ends)
 
@@ -124,11 +153,15 @@ class WallEndCircles:
         `discs`: `peer_discs` of `ego` (its heard and lost peers)."""
         pc, pr = discs
         ends = self.memory(ego.time - ego.lidar_age, ego.position, clusters, fits, ego.lidar,
-                           scan_heading, found, pc, pr)
+                           scan_heading, found[:, :3], pc, pr)
         if not len(ends):
             return circles
-        merged = np.vstack((circles, ends))
+        merged = np.vstack((circles, self.rows(ends)))
         return merged[nearest(merged, ego.position, self.max_circles)]
+
+
+def _as_circles(discs: np.ndarray) -> np.ndarray:
+    return discs
 
 
 class NoWallEnds:
@@ -154,6 +187,7 @@ class LidarObstacles:
         self.memory: CircleMemory | NoMemory = (CircleMemory(config) if config.memory > 0.0
                                                 else NoMemory())
         self.lost_peers = make_lost_peers(config)
+        self.rows = capsule_rows if config.piece_shape == "capsule" else circle_rows
         self.wall_ends: WallEndCircles | NoWallEnds = (
             WallEndCircles(config, self.ray_angles, self.lidar_range)
             if config.wall_end_memory > 0.0 else NoWallEnds())
@@ -177,8 +211,7 @@ class LidarObstacles:
         followed, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
         # the wall ends test the lost peers the lidar follows too (when it added some)
         discs = heard if followed is ego else peer_discs(followed)
-        found = (np.column_stack((circles.center, circles.radius)) if len(circles)
-                 else np.zeros((0, 3)))
+        found = self.rows(circles, clusters, fits)
         kept = self.memory(followed, found, clusters.points)
         return followed, self.wall_ends(followed, kept, found, clusters, fits, scan_heading,
                                         discs)

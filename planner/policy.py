@@ -91,7 +91,7 @@ class Plan:
     times: np.ndarray
     positions: np.ndarray
     polytopes: tuple[np.ndarray, np.ndarray]  # A (S, F, 2), b (S, F)
-    circles: np.ndarray  # (M, 3)
+    circles: np.ndarray  # (M, 3) circles, or (M, 8) with their capsules (`planner.obstacles`)
     stats: PlanStats = PlanStats()
 
 

@@ -43,7 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.kernels import anchor_planes, half_planes
+from planner.kernels import anchor_planes, half_planes, segment_points
+
+CAPSULE_COLUMNS = 8  # x, y, r, ax, ay, bx, by, t (`planner.obstacles.capsule_rows`)
 
 __all__ = ["MODES", "SafeRegionInfo", "contains", "face_count", "path_anchors",
            "safe_polytopes", "segment_polytopes"]
@@ -97,7 +99,10 @@ def safe_polytopes(
     ``ego_ref (S, 2)``: the ego's reference position at each sample (previous plan, or its
     current position held); ``peer_centers (K, S, 2)`` predicted (eq. 2), ``peer_radii (K,)``
     inflated (section V-B), ``peer_mask`` ``(K,)`` or ``(K, S)`` present (default all).
-    ``obstacle_circles (M, 3)`` rows ``x, y, r`` with ``M <= max_obstacles``. ``reach``: half
+    ``obstacle_circles (M, 3)`` rows ``x, y, r`` with ``M <= max_obstacles``, or ``(M, 8)``
+    capsules ``x, y, r, ax, ay, bx, by, t`` (`planner.obstacles`): then each face is the
+    supporting plane of the segment ``a b`` grown by ``t`` at its point nearest the reference
+    point (or the anchor), flat along a wall where the circle bulges. ``reach``: half
     size of the box around ``current`` (or ``ego_ref[0]``); None for no box. ``current (2,)``
     is kept inside every plane as well. ``obstacle_anchors (M, 2)``: points the obstacle
     normals start from (see the module docstring). With ``return_info`` also a
@@ -118,8 +123,9 @@ def safe_polytopes(
         if mask.shape[1] != S:  # np.broadcast_to costs ~20 us; a per-peer mask repeats
             mask = np.repeat(mask, S, axis=1)
     circles = np.zeros((0, 3)) if obstacle_circles is None else np.asarray(obstacle_circles)
-    circles = circles.reshape(-1, 3).astype(np.float64, copy=False)
+    circles = circles.reshape(-1, circles.shape[-1]).astype(np.float64, copy=False)
     M = circles.shape[0]
+    capsules = circles.shape[1] == CAPSULE_COLUMNS
     if M > max_obstacles:
         raise ValueError(f"{M} obstacle circles exceed max_obstacles={max_obstacles}")
     cur = None if current is None else np.asarray(current, dtype=np.float64).reshape(2)
@@ -140,14 +146,25 @@ def safe_polytopes(
                     float(ego_radius), buffered, cur_arr, cur is not None, margin, anchor,
                     A, b, relaxed, degenerate, 0)
     if M:
-        centers = np.ascontiguousarray(np.broadcast_to(circles[None, :, :2], (S, M, 2)))
-        half_planes(ref, centers, np.ascontiguousarray(circles[:, 2]), np.ones((S, M), bool),
-                    float(ego_radius), False, cur_arr, cur is not None, margin, anchor,
-                    A, b, relaxed, degenerate, K)
+        if capsules:  # each sample's plane at the segment's point nearest its reference
+            centers = np.empty((S, M, 2))
+            segment_points(ref, circles, centers)
+            grown = np.ascontiguousarray(circles[:, 7])
+        else:
+            centers = np.ascontiguousarray(np.broadcast_to(circles[None, :, :2], (S, M, 2)))
+            grown = np.ascontiguousarray(circles[:, 2])
+        half_planes(ref, centers, grown, np.ones((S, M), bool), float(ego_radius), False,
+                    cur_arr, cur is not None, margin, anchor, A, b, relaxed, degenerate, K)
         if obstacle_anchors is not None:
-            anchor_planes(circles, np.asarray(obstacle_anchors, dtype=np.float64).reshape(M, 2),
-                          float(ego_radius), ref, cur_arr, cur is not None, margin, A, b,
-                          relaxed, K)
+            anchors = np.asarray(obstacle_anchors, dtype=np.float64).reshape(M, 2)
+            if capsules:
+                near = np.empty((M, M, 2))
+                segment_points(anchors, circles, near)
+                discs = np.column_stack((near[np.arange(M), np.arange(M)], grown))
+            else:
+                discs = circles
+            anchor_planes(discs, anchors, float(ego_radius), ref, cur_arr, cur is not None,
+                          margin, A, b, relaxed, K)
     if n_box:
         A[:, F - 4 :] = _BOX
         b[:, F - 4 :] = _BOX @ anchor + float(reach)
