@@ -11,18 +11,20 @@ Each point moves the lane's offset (the robot's radius + the regions' safety mar
 two robots in opposite lanes pass 2 `gap` clear) along the right-hand normal of the path there:
 a waypoint where the path turns to the point where the two legs' offset lines meet (at most
 twice the offset from it); the aim along the normal of the path's segment it lies on (or, when
-guidance moved it off the path, of the way towards it). Where a lidar circle grown by the
-robot's radius is nearer than that on the right, the point moves only that far: the lane never
-presses a robot into a wall. A lane is kept only in a corridor: where the free width across
-(between the grown circles on both sides) holds two lanes but no more than two lanes and a
-robot. In a door one robot wide the point stays in the middle (measured: lanes there cost the
+guidance moved it off the path, of the way towards it). Where an obstacle (a circle, or its
+capsule) grown by the robot's radius is nearer than that on the right, the point moves only that
+far: the lane never presses a robot into a wall. A lane is kept only in a corridor: where the
+free width across (between the grown obstacles on both sides) holds two lanes but no more than
+two lanes and a robot. In a door one robot wide the point stays in the middle (lanes there cost the
 doorway 6-12 points); in the open, and in the intersection's 4 m arms, whose waypoints already
 keep right, robots pass without it (lanes in the arms pressed the robots to the walls: 8 robots
 on time 75 -> 62 %, seeds 0-3). A point the plan stops at (the goal, a waypoint to turn back
 at) stays where it is.
 
-Off in `best` (`waypoints.keep_right`): in the sparse maze, 30 seeds, it gained nothing (14.3 %
-against 16.3 %); the maze's jams are knots of whole teams at junctions (docs/decisions.md).
+Off in `best` (`waypoints.keep_right`). With capsule walls (`perception.piece_shape`), which leave
+a 1 m corridor its width, the sparse maze went from 24.7 % to 61.3 % (30 seeds, `budget=inf`),
+with the bulging circles of 0.6 m pieces to 41.0 %; but the doorway with 8 had two jamb contacts
+(docs/decisions.md).
 """
 
 from __future__ import annotations

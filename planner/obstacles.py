@@ -20,7 +20,7 @@ from planner.config import PerceptionConfig
 from planner.kernels import piece_capsules, unseen
 from planner.lost_peers import make_lost_peers
 from planner.observation import EgoObservation
-from planner.perception import Circles, CircleFits, ScanClusters, scan_circles_and_fits
+from planner.perception import CircleFits, Circles, ScanClusters, scan_circles_and_fits
 from planner.wall_ends import PEER_LAG, PEER_MARGIN, WallEndMemory
 
 _NO_POINTS = np.zeros((0, 2))

@@ -8,13 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from planner import PlannerConfig
 from mrenv.errors import ConfigError
+from planner import PlannerConfig
 from planner.lanes import free_along
 from planner.obstacles import as_capsules, capsule_rows, circle_rows
 from planner.perception import cover_clusters, fit_circles
 from planner.safe_region import safe_polytopes
 from tests.planner.test_perception import C1, POSE, STEP, WALL, clusters_of, scan
+
+ARRIVE_BY = 14.0  # s; measured 13.6 (lanes between circles: 13.7, capsules without lanes: 16.7)
 
 
 def wall_rows(pieces: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
@@ -93,8 +95,8 @@ def test_the_lanes_measure_a_corridor_between_capsules_as_it_is() -> None:
     assert hit == pytest.approx(0.2 - math.sqrt(0.15**2 - 0.1**2))
 
 
-def test_capsules_in_best_circles_in_the_paper_and_bad_shapes_named() -> None:
-    assert PlannerConfig().perception.piece_shape == "capsule"
+def test_circles_by_default_capsules_as_an_option_and_bad_shapes_named() -> None:
+    assert PlannerConfig().perception.piece_shape == "circle"
     assert PlannerConfig.paper().perception.piece_shape == "circle"
     with pytest.raises(ConfigError, match="piece_shape.*'box'.*allowed.*'circle', 'capsule'"):
         PlannerConfig().replace(perception={"piece_shape": "box"})
@@ -102,3 +104,24 @@ def test_capsules_in_best_circles_in_the_paper_and_bad_shapes_named() -> None:
     cl = clusters_of(scan(POSE, [C1], [WALL]))
     fits = fit_circles(cl, max_fit_radius=0.5)
     np.testing.assert_allclose(circle_rows(cover_clusters(cl, fits, 0.3), cl, fits), rows[:, :3])
+
+
+def test_lanes_between_capsule_walls_swap_the_ends_of_a_corridor(monkeypatch) -> None:
+    """End to end, `budget=inf`: the corridor swap of `test_lanes` with capsule walls; both
+    robots pass in their lanes, and every plan's obstacle rows carry their capsules."""
+    import mrenv
+    from mrenv.scenarios.maze import Maze
+    from planner import make_policies
+    from tests.planner.test_lanes import straight_corridor
+
+    monkeypatch.setattr(Maze, "draw_layout", straight_corridor)
+    env = mrenv.parallel_env("maze", num_robots=2, max_cycles=1500)
+    cfg = PlannerConfig().replace(waypoints={"keep_right": True},
+                                  perception={"piece_shape": "capsule"},
+                                  deadline={"budget": math.inf})
+    policies = make_policies(env, cfg)
+    result = mrenv.rollout(env, policies, seed=0)
+    assert all(r.arrived for r in result.robots)
+    assert max(r.time_to_goal for r in result.robots) <= ARRIVE_BY
+    assert result.robot_collisions == 0 and result.static_collisions == 0
+    assert all(p.last_plan.circles.shape[1] == 8 for p in policies.values())

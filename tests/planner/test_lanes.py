@@ -98,7 +98,7 @@ def test_walls_bound_the_lane_and_a_narrow_passage_keeps_the_middle() -> None:
 def test_without_lanes_the_scenario_points_stay() -> None:
     assert isinstance(make_lanes(False, 0.05, 0.05), NoLanes)
     assert PlannerConfig.paper().waypoints.keep_right is False
-    assert PlannerConfig().waypoints.keep_right is True  # measured: the sparse maze 25 -> 56 %
+    assert PlannerConfig().waypoints.keep_right is False  # measured, not kept in best
 
 
 @pytest.mark.parametrize("bad", [{"keep_right": 1}, {"keep_right": "yes"}, {"lane_gap": -0.1},
@@ -122,15 +122,14 @@ def straight_corridor(self, rng):  # noqa: ARG001 - Maze.draw_layout's signature
 
 
 @pytest.mark.parametrize(("keep_right", "initial_acceleration", "arrive_by"),
-                         [(False, "plan", None), (False, "free", None), (True, "free", 15.0)])
+                         [(False, "plan", None), (False, "free", 19.0), (True, "free", 15.0)])
 def test_two_robots_swap_ends_of_a_corridor(monkeypatch, keep_right: bool,
                                             initial_acceleration: str,
                                             arrive_by: float | None) -> None:
     """Known answers, `budget=inf`: robots of radius 0.15 m in a 1 m corridor (lanes 0.25 m
-    right of the middle). Without lanes they stand nose to nose until the 60 s timeout, whether
-    their plans pin the previous plan's acceleration or not (with the bulging circles of 0.6 m
-    pieces unpinned ones squeezed past in 17.6 s); with lanes they pass. Neither touches
-    anything."""
+    right of the middle). Without lanes, plans that pin the previous plan's acceleration stand
+    nose to nose until the 60 s timeout; unpinned ones squeeze past (both in at 17.6 s), and
+    with lanes they pass sooner (13.6 s). Neither touches anything."""
     from mrenv.scenarios.maze import Maze
 
     monkeypatch.setattr(Maze, "draw_layout", straight_corridor)

@@ -141,7 +141,7 @@ def test_last_plan_contents(cfg_name: str) -> None:
     obstacle_faces = cfg.perception.max_circles if cfg.regions.obstacle_hyperplanes else 0
     F = layout.max_peers + obstacle_faces + 4
     assert A.shape == (S, F, 2) and b.shape == (S, F)
-    # circles (x, y, r), in best with their capsules (x, y, r, ax, ay, bx, by, t)
+    # circles (x, y, r), with `piece_shape='capsule'` also their capsules (ax, ay, bx, by, t)
     columns = 8 if cfg.perception.piece_shape == "capsule" else 3
     assert plan.circles.ndim == 2 and plan.circles.shape[1] == columns
     assert len(plan.circles) >= 1
@@ -436,7 +436,6 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("regions", "obstacle_normals"), ("regions", "overlap_margin"),
                     ("perception", "memory"), ("perception", "bridge_rays"),
                     ("perception", "lost_peers"), ("perception", "wall_end_memory"),
-                    ("perception", "piece_shape"), ("waypoints", "keep_right"),
                     ("guidance", "mode")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
@@ -455,7 +454,6 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
     assert best["solver"]["backend"] == "daqp" and best["solver"]["row_selection"]
     assert best["perception"]["split_jump"] == 0.3
     assert best["perception"]["max_cluster_length"] == 0.6
-    assert best["waypoints"]["keep_right"] and not paper["waypoints"]["keep_right"]
 
 
 def ray_circle_ranges(angles: np.ndarray, origin, center, radius: float) -> np.ndarray:
