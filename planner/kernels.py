@@ -33,6 +33,7 @@ RB1, RB2, RI1 = _array(b1, 1, True), _array(b1, 2, True), _array(i8, 1, True)
 W1, W2, W3 = (_array(f8, d, False) for d in (1, 2, 3))
 WB1, WB2, WI1 = _array(b1, 1, False), _array(b1, 2, False), _array(i8, 1, False)
 TINY = 1e-9  # a distance below which a normal is undefined
+CAPSULE_COLUMNS = 8  # obstacle rows x, y, r, ax, ay, bx, by, t (`obstacles.capsule_rows`)
 
 
 @numba.njit(nt.void(R2, R3, R1, RB2, f8, b1, R1, b1, f8, R1, W3, W2, WB2, WB2, i8), **_JIT)
@@ -127,7 +128,7 @@ def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
     grown by `inflate` whose far side lies ahead; rows are circles (x, y, r) or, with 8
     columns, capsules (x, y, r, ax, ay, bx, by, t)."""
     best = np.inf
-    capsules = rows.shape[1] >= 8
+    capsules = rows.shape[1] == CAPSULE_COLUMNS
     for m in range(rows.shape[0]):
         if not capsules:
             enter, leave = _disc_span(q[0], q[1], n[0], n[1], rows[m, 0], rows[m, 1],
@@ -159,20 +160,29 @@ def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
     return max(best, 0.0)
 
 
-@numba.njit(nt.void(R2, R2, W3), **_JIT)
-def segment_points(points, caps, out):  # pragma: no cover - compiled
-    """out[s, m]: the point of capsule m's segment (`caps` rows x, y, r, ax, ay, bx, by, t)
-    nearest to points[s] (`points` (S, 2), `out` (S, M, 2))."""
+@numba.njit(nt.UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8), **_JIT)
+def _on_segment(px, py, ax, ay, hx, hy):  # pragma: no cover - compiled
+    """The point of the segment a + s h, s in [0, 1], nearest p (a itself when h is 0)."""
+    h2 = hx * hx + hy * hy
+    s = 0.0
+    if h2 > TINY * TINY:
+        s = min(max(((px - ax) * hx + (py - ay) * hy) / h2, 0.0), 1.0)
+    return ax + s * hx, ay + s * hy
+
+
+@numba.njit(nt.void(R2, R2, b1, W3), **_JIT)
+def segment_points(points, caps, paired, out):  # pragma: no cover - compiled
+    """out[k, m]: the point of capsule m's segment (`caps` rows x, y, r, ax, ay, bx, by, t)
+    nearest points[k] (`points` (S, 2), `out` (S, M, 2)); `paired`: only out[m, 0], nearest
+    points[m] (`points` (M, 2), `out` (M, 1, 2))."""
     for m in range(caps.shape[0]):
         ax, ay = caps[m, 3], caps[m, 4]
         hx, hy = caps[m, 5] - ax, caps[m, 6] - ay
-        h2 = hx * hx + hy * hy
+        if paired:
+            out[m, 0, 0], out[m, 0, 1] = _on_segment(points[m, 0], points[m, 1], ax, ay, hx, hy)
+            continue
         for k in range(points.shape[0]):
-            s = 0.0
-            if h2 > TINY * TINY:
-                s = min(max(((points[k, 0] - ax) * hx + (points[k, 1] - ay) * hy) / h2, 0.0),
-                        1.0)
-            out[k, m, 0], out[k, m, 1] = ax + s * hx, ay + s * hy
+            out[k, m, 0], out[k, m, 1] = _on_segment(points[k, 0], points[k, 1], ax, ay, hx, hy)
 
 
 @numba.njit(nt.void(R2, R1, RI1, RI1, RB1, R2, R1, f8, W2), **_JIT)
@@ -190,14 +200,10 @@ def piece_capsules(P, ranges, start, stop, round_, center, radius, ray_step, out
         i0, i1 = start[m], stop[m] - 1
         ax, ay = P[i0, 0], P[i0, 1]
         hx, hy = P[i1, 0] - ax, P[i1, 1] - ay
-        h2 = hx * hx + hy * hy
         t = 0.0
         for j in range(i0, i1 + 1):
-            s = 0.0
-            if h2 > TINY * TINY:
-                s = min(max(((P[j, 0] - ax) * hx + (P[j, 1] - ay) * hy) / h2, 0.0), 1.0)
-            d = math.hypot(P[j, 0] - ax - s * hx, P[j, 1] - ay - s * hy)
-            t = max(t, d + 0.5 * ray_step * ranges[j])
+            x, y = _on_segment(P[j, 0], P[j, 1], ax, ay, hx, hy)
+            t = max(t, math.hypot(P[j, 0] - x, P[j, 1] - y) + 0.5 * ray_step * ranges[j])
         out[m, 0], out[m, 1], out[m, 2], out[m, 3], out[m, 4] = ax, ay, ax + hx, ay + hy, t
 
 

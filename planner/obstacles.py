@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from planner.config import PerceptionConfig
-from planner.kernels import piece_capsules, unseen
+from planner.kernels import CAPSULE_COLUMNS, piece_capsules, unseen
 from planner.lost_peers import make_lost_peers
 from planner.observation import EgoObservation
 from planner.perception import CircleFits, Circles, ScanClusters, scan_circles_and_fits
@@ -89,7 +89,7 @@ class CircleMemory:
 
     def __init__(self, config: PerceptionConfig) -> None:
         self.cfg = config
-        self.columns = 8 if config.piece_shape == "capsule" else 3
+        self.columns = CAPSULE_COLUMNS if config.piece_shape == "capsule" else 3
         self.reset()
 
     def reset(self) -> None:

@@ -43,9 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.kernels import anchor_planes, half_planes, segment_points
-
-CAPSULE_COLUMNS = 8  # x, y, r, ax, ay, bx, by, t (`planner.obstacles.capsule_rows`)
+from planner.kernels import CAPSULE_COLUMNS, anchor_planes, half_planes, segment_points
 
 __all__ = ["MODES", "SafeRegionInfo", "contains", "face_count", "path_anchors",
            "safe_polytopes", "segment_polytopes"]
@@ -148,7 +146,7 @@ def safe_polytopes(
     if M:
         if capsules:  # each sample's plane at the segment's point nearest its reference
             centers = np.empty((S, M, 2))
-            segment_points(ref, circles, centers)
+            segment_points(ref, circles, False, centers)
             grown = np.ascontiguousarray(circles[:, 7])
         else:
             centers = np.ascontiguousarray(np.broadcast_to(circles[None, :, :2], (S, M, 2)))
@@ -157,10 +155,10 @@ def safe_polytopes(
                     cur_arr, cur is not None, margin, anchor, A, b, relaxed, degenerate, K)
         if obstacle_anchors is not None:
             anchors = np.asarray(obstacle_anchors, dtype=np.float64).reshape(M, 2)
-            if capsules:
-                near = np.empty((M, M, 2))
-                segment_points(anchors, circles, near)
-                discs = np.column_stack((near[np.arange(M), np.arange(M)], grown))
+            if capsules:  # each obstacle's plane at its segment's point nearest its anchor
+                near = np.empty((M, 1, 2))
+                segment_points(anchors, circles, True, near)
+                discs = np.column_stack((near[:, 0], grown))
             else:
                 discs = circles
             anchor_planes(discs, anchors, float(ego_radius), ref, cur_arr, cur is not None,
