@@ -771,6 +771,12 @@ def wall_end_step(state, P, ranges, pos, first, stop, fitted, lidar, angles, hea
                 break
         if not near:
             cp[c], cd[c], cl[c], cr[c] = cp[e], cd[e], cl[e], cr[e]
+            for j in range(pc.shape[0]):  # a stub onto a peer would be cleared by its leaving
+                qx, qy = _on_segment(pc[j, 0], pc[j, 1], cp[e, 0], cp[e, 1], cl[e] * cd[e, 0],
+                                     cl[e] * cd[e, 1])
+                if math.hypot(qx - pc[j, 0], qy - pc[j, 1]) - pr[j] <= peer_margin:
+                    cl[c] = 0.0
+                    break
             c += 1
     keep = np.empty(n_old, dtype=np.bool_)
     shown = np.empty(n_old, dtype=np.bool_)

@@ -121,6 +121,20 @@ def test_a_peer_on_an_end_drops_it() -> None:
     assert len(kept) == 1 and kept[0, 1] < 0
 
 
+def test_an_end_whose_stub_runs_onto_a_peer_keeps_no_stub() -> None:
+    """A peer heard 0.04 m behind the wall's lower stub (the stub 0.3 m up from (1, -1)), 0.14 m
+    from the end itself: that end keeps no stub, so when the wall is gone from the scan and the
+    peer with it, the ray through its stub frees only the upper end; the lower is kept."""
+    memory = new_memory(10.0)
+    memory_step(memory, 0.0, scan((0.0, 0.0, 0.0), segments=[WALL]),
+                peers=np.array([[1.14, -0.8]]), peer_radii=np.array([0.1]))
+    lower = int(np.argmin(memory.ends.point[:, 1]))
+    assert len(memory) == 2 and memory.ends.length[lower] == 0.0
+    assert memory.ends.length[1 - lower] > 0.2
+    kept = memory_step(memory, 0.1, np.full(len(ANGLES), MAX_RANGE))
+    assert len(kept) == 1 and abs(kept[0, 1] + 1.0) < 1.5 * STEP * np.sqrt(2.0)
+
+
 def test_the_planner_keeps_a_jamb_it_no_longer_sees() -> None:
     """A jamb end (the wall (0.5, -3)-(0.5, -0.5)) seen from the origin, then from (0.5, 0),
     on the wall's line, where no ray returns from the wall: with `wall_end_memory` its circle
