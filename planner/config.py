@@ -141,17 +141,17 @@ class WaypointConfig:
     pulled toward with weight `q_waypoint` (`mode='soft'`). `keep_right` (ours,
     `planner.lanes`): in a corridor the aim and those waypoints move to the right of the way by
     the robot's radius + the regions' safety margin + `lane_gap`, less where a lidar circle is
-    nearer on that side, so robots meeting head-on pass side by side (False, the default: the
-    scenario's points; two robots swapping the ends of a 1 m corridor stood nose to nose. With
-    capsule walls, `PerceptionConfig.piece_shape`, the sparse maze went from 25 to 61 %, but the
-    doorway with 8 had two jamb contacts: not in best yet, docs/decisions.md)."""
+    nearer on that side, so robots meeting head-on pass side by side (True in best, with
+    capsule walls, `PerceptionConfig.piece_shape`: the sparse maze from 27 to 70 % on 30 seeds,
+    0 contacts; False, the paper: the scenario's points, where two robots swapping the ends of
+    a 1 m corridor stood nose to nose; docs/decisions.md)."""
 
     mode: WaypointMode = "soft"
     q_waypoint: float = 50.0
     target: WaypointTarget = "timed_path"
     catch_up: float = 0.8
     lead: float = 0.5
-    keep_right: bool = False
+    keep_right: bool = True
     lane_gap: float = 0.05
 
     def __post_init__(self) -> None:
@@ -211,8 +211,8 @@ class PerceptionConfig:
     cluster to continue it. `wall_end_memory` > 0 (ours, `planner.wall_ends`): the ends of
     walls the scan showed are kept as small circles for up to that many s, at most
     `max_wall_ends` of them, until a ray shows them gone (a jamb seen edge-on).
-    `piece_shape` (ours): what a piece's obstacle faces support: its cover circle (the paper,
-    the default), or `'capsule'`, the segment between its end points grown to cover its
+    `piece_shape`: what a piece's obstacle faces support: its cover circle (the paper), or
+    `'capsule'` (ours, best), the segment between its end points grown to cover its
     returns, flat along a wall where the circle of a piece of length L stands 0.21 L in front
     of it (the circle still serves the cost, the guidance grid and the nearest-first cut)."""
 
@@ -226,7 +226,7 @@ class PerceptionConfig:
     lost_peer_coast: float = 0.5
     wall_end_memory: float = 60.0
     max_wall_ends: int = 16
-    piece_shape: PieceShape = "circle"
+    piece_shape: PieceShape = "capsule"
 
     def __post_init__(self) -> None:
         _check_choices(self)
@@ -387,11 +387,12 @@ SECTIONS: dict[str, type] = {
 _PAPER: dict[str, dict[str, Any]] = {
     "trajectory": {"initial_acceleration": "measured",
                    "diff_drive_initial_acceleration": "measured", "limit_norm": "box"},
-    "waypoints": {"mode": "equality", "target": "beyond_horizon"},
+    "waypoints": {"mode": "equality", "target": "beyond_horizon", "keep_right": False},
     "regions": {"mode": "supporting", "obstacle_hyperplanes": False,
                 "obstacle_normals": "position", "overlap_margin": 1e-3},
     "perception": {"split_jump": 1e9, "max_cluster_length": 0.0, "memory": 0.0,
-                   "bridge_rays": 0, "lost_peers": False, "wall_end_memory": 0.0},
+                   "bridge_rays": 0, "lost_peers": False, "wall_end_memory": 0.0,
+                   "piece_shape": "circle"},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
     "deadlock": {"rule": "none"},
@@ -442,8 +443,8 @@ class PlannerConfig:
         split at range jumps and into short pieces, wall ends remembered, obstacles also as
         hyperplanes, the octagon speed limit, soft waypoints, the previous plan followed only
         while still safe, the right-hand rule against deadlocks, no initial acceleration pinned
-        (a differential drive's from the previous plan), daqp with row selection) or 'paper'
-        (see `paper`)."""
+        (a differential drive's from the previous plan), daqp with row selection, walls as
+        capsules, lanes right of the way in corridors) or 'paper' (see `paper`)."""
         if name == "best":
             return cls()
         if name == "paper":

@@ -95,8 +95,8 @@ def test_the_lanes_measure_a_corridor_between_capsules_as_it_is() -> None:
     assert hit == pytest.approx(0.2 - math.sqrt(0.15**2 - 0.1**2))
 
 
-def test_circles_by_default_capsules_as_an_option_and_bad_shapes_named() -> None:
-    assert PlannerConfig().perception.piece_shape == "circle"
+def test_capsules_in_best_circles_in_the_paper_and_bad_shapes_named() -> None:
+    assert PlannerConfig().perception.piece_shape == "capsule"
     assert PlannerConfig.paper().perception.piece_shape == "circle"
     with pytest.raises(ConfigError, match="piece_shape.*'box'.*allowed.*'circle', 'capsule'"):
         PlannerConfig().replace(perception={"piece_shape": "box"})

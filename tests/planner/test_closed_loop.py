@@ -53,13 +53,14 @@ def test_intersection_4_diff_drive(tracker: str) -> None:
     # The offset-point law drives back and forth when the plan holds the schedule of these slow
     # robots, so it runs with the options it was tuned with (the paper's target rule,
     # robot-centred wall planes, a 1 mm overlap margin, no obstacle memory, no guidance: with
-    # guidance one robot timed out on this seed), which keep its
-    # plan moving ahead (seeds 0-8 step 2: 95 % against 65 %; docs/decisions.md).
+    # guidance one robot timed out on this seed; circle walls: capsules 70 % against 90 % on
+    # seeds 0-8 step 2), which keep its plan moving ahead (docs/decisions.md).
     cfg = PlannerConfig.best().replace(tracking={"diff_drive": tracker})
     if tracker == "offset":
         cfg = cfg.replace(waypoints={"target": "beyond_horizon"},
                           regions={"obstacle_normals": "position", "overlap_margin": 1e-3},
-                          perception={"memory": 0.0}, guidance={"mode": "none"})
+                          perception={"memory": 0.0, "piece_shape": "circle"},
+                          guidance={"mode": "none"})
     check(*run(8, cfg, num_robots=4, robot="turtlebot3_burger", arm_width=2.0, arm_length=2.5,
                max_cycles=2500))
 

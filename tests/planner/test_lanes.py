@@ -98,7 +98,7 @@ def test_walls_bound_the_lane_and_a_narrow_passage_keeps_the_middle() -> None:
 def test_without_lanes_the_scenario_points_stay() -> None:
     assert isinstance(make_lanes(False, 0.05, 0.05), NoLanes)
     assert PlannerConfig.paper().waypoints.keep_right is False
-    assert PlannerConfig().waypoints.keep_right is False  # measured, not kept in best
+    assert PlannerConfig().waypoints.keep_right is True
 
 
 @pytest.mark.parametrize("bad", [{"keep_right": 1}, {"keep_right": "yes"}, {"lane_gap": -0.1},
@@ -135,6 +135,7 @@ def test_two_robots_swap_ends_of_a_corridor(monkeypatch, keep_right: bool,
     monkeypatch.setattr(Maze, "draw_layout", straight_corridor)
     env = mrenv.parallel_env("maze", num_robots=2, max_cycles=1500)
     cfg = PlannerConfig().replace(waypoints={"keep_right": keep_right},
+                                  perception={"piece_shape": "circle"},
                                   trajectory={"initial_acceleration": initial_acceleration},
                                   deadline={"budget": math.inf})
     result = mrenv.rollout(env, make_policies(env, cfg), seed=0)

@@ -436,7 +436,8 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("regions", "obstacle_normals"), ("regions", "overlap_margin"),
                     ("perception", "memory"), ("perception", "bridge_rays"),
                     ("perception", "lost_peers"), ("perception", "wall_end_memory"),
-                    ("guidance", "mode")}
+                    ("guidance", "mode"), ("waypoints", "keep_right"),
+                    ("perception", "piece_shape")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory

@@ -32,10 +32,10 @@ def before() -> PlannerConfig:
     """`best` as it was when the runs were recorded (options added since then turned off)."""
     return PlannerConfig.best().replace(
         trajectory={"initial_acceleration": "plan"},
-        waypoints={"target": "beyond_horizon"},
+        waypoints={"target": "beyond_horizon", "keep_right": False},
         regions={"obstacle_normals": "position", "overlap_margin": 1e-3, "slide": "none"},
         perception={"memory": 0.0, "bridge_rays": 0, "lost_peers": False,
-                    "wall_end_memory": 0.0},
+                    "wall_end_memory": 0.0, "piece_shape": "circle"},
         deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True,
                   "waiting_speed": 0.0},
         guidance={"mode": "none"})
