@@ -13,9 +13,9 @@ point: a circle of half the ray spacing at its range, with the stub of the clust
 behind it (the direction and up to `STUB` m of the seen surface; none when the stub runs within
 `PEER_MARGIN` of a heard peer's disc: a cluster can go on from a grazing jamb return onto a
 peer's outline, and the peer leaving would clear the stub and lose the jamb). It is replaced
-by a new end that overlaps it, dropped when a peer's disc overlaps it, when a ray passes through its stub
-(the surface is not there: something that moved), or when no scan has shown it for
-`wall_end_memory` s. A scan shows it when one of its circles covers it or one of its returns
+by a new end that overlaps it, dropped when a peer's disc overlaps it, when a ray passes
+through its stub (the surface is not there: something that moved), or when no scan has shown
+it for `wall_end_memory` s. A scan shows it when one of its circles covers it or one of its returns
 lies in it; only the ends the current scan does not show are added to the obstacle circles.
 (Dropping the ends a scan shows lost a jamb: its one grazing return there was a cluster of a
 single point, which has no end of its own.) Round clusters (fitted circles) have no ends: a
