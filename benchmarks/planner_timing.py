@@ -13,7 +13,9 @@
    selection (every enabled row passed to the solver) as the reference for it.
 2. Closed-loop real-time factor: simulated seconds / wall seconds of `mrenv.rollout` on
    intersection with 8 and 16 robots at 25 Hz, env and all planners in this one process
-   (one core), `--rtf-steps` control steps, both presets with their own backends.
+   (one core), `--rtf-steps` control steps, both presets with their own backends: the median
+   of `--repeats` runs of the same episode after a short warm-up, and its ratio to the paper
+   preset's in the same run.
 
 Single-threaded BLAS; timings on a shared machine are noisy (compare within one run only).
 """
@@ -92,6 +94,16 @@ def real_time_factor(cfg: PlannerConfig, n: int, steps: int, seed: int = 0) -> d
             "mean_active": driving / max(res.duration, 1e-9)}
 
 
+def median_real_time_factor(cfg: PlannerConfig, n: int, steps: int, repeats: int
+                            ) -> dict[str, float]:
+    """The run of median RTF among `repeats` runs of the same episode, after a short warm-up
+    (the first episode in a process also pays for imports and compiled-code loading)."""
+    real_time_factor(cfg, n, min(steps, 25))
+    runs = sorted((real_time_factor(cfg, n, steps) for _ in range(max(repeats, 1))),
+                  key=lambda r: r["rtf"])
+    return runs[len(runs) // 2]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=150, help="control steps per timing episode")
@@ -121,30 +133,31 @@ def main() -> None:
 
     print()
     print(f"Closed-loop real-time factor, intersection, 25 Hz, {args.rtf_steps} steps, one core")
-    print("| preset (backend) | robots | RTF (sim s / wall s) | ms per env step | "
+    print("| preset (backend) | robots | RTF (sim s / wall s) | x paper's | ms per env step | "
           "planner ms per robot | mean robots active |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("|---|---:|---:|---:|---:|---:|---:|")
+    paper_rtf: dict[int, float] = {}
     for preset in ("paper", "best"):
         cfg = PRESETS[preset]()
         for n in (8, 16):
-            r = real_time_factor(cfg, n, args.rtf_steps)
-            print(f"| {preset} ({cfg.solver.backend}) | {n} | {r['rtf']:.2f} | "
-                  f"{r['ms_per_step']:.1f} | "
-                  f"{r['plan_ms']:.2f} | {r['mean_active']:.1f} |", flush=True)
-            rtf_rows.append([f"{preset} ({cfg.solver.backend})", n, f"{r['rtf']:.2f}",
-                             f"{r['ms_per_step']:.1f}", f"{r['plan_ms']:.2f}",
-                             f"{r['mean_active']:.1f}"])
+            r = median_real_time_factor(cfg, n, args.rtf_steps, args.repeats)
+            paper_rtf.setdefault(n, r["rtf"])
+            row = [f"{preset} ({cfg.solver.backend})", n, f"{r['rtf']:.2f}",
+                   f"{r['rtf'] / paper_rtf[n]:.2f}", f"{r['ms_per_step']:.1f}",
+                   f"{r['plan_ms']:.2f}", f"{r['mean_active']:.1f}"]
+            print("| " + " | ".join(map(str, row)) + " |", flush=True)
+            rtf_rows.append(row)
     save_results(args, "planner_timing", [
         (f"Time per replanning (ms), circle_swap, {args.steps} steps x {args.repeats} "
          "repeat(s), link max_peers 15",
          ["preset", "backend", "neighbours", "total median", "total p95", "solve median",
           "solve p95", "fallback %"], timing_rows),
         (f"Closed-loop real-time factor, intersection, 25 Hz, {args.rtf_steps} steps, one core",
-         ["preset (backend)", "robots", "RTF (sim s / wall s)", "ms per env step",
-          "planner ms per robot", "mean robots active"], rtf_rows)],
+         ["preset (backend)", "robots", "RTF (sim s / wall s)", "x paper's",
+          "ms per env step", "planner ms per robot", "mean robots active"], rtf_rows)],
         notes="Single-threaded BLAS. Timings depend on the machine and its load: compare "
               "within one run.",
-        align=[["l", "l"] + ["r"] * 6, ["l"] + ["r"] * 5])
+        align=[["l", "l"] + ["r"] * 6, ["l"] + ["r"] * 6])
 
 
 if __name__ == "__main__":
