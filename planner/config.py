@@ -214,7 +214,12 @@ class PerceptionConfig:
     `piece_shape`: what a piece's obstacle faces support: its cover circle (the paper), or
     `'capsule'` (ours, best), the segment between its end points grown to cover its
     returns, flat along a wall where the circle of a piece of length L stands 0.21 L in front
-    of it (the circle still serves the cost, the guidance grid and the nearest-first cut)."""
+    of it (the circle still serves the cost, the guidance grid and the nearest-first cut).
+    `split_corners` > 0 (ours; 0, off, in both presets): a piece is split again at its return
+    farthest from its chord while that one is farther than this and behind the chord (a
+    corner seen from inside). A capsule across a corner's chord, grown to reach the corner,
+    bulged 0.11 m into the dense maze's 0.5 m corridors and held a lone robot at a turn for
+    60 s; split at 0.03 m it arrives, but the 30-seed sweep lost (docs/decisions.md)."""
 
     max_circles: int = 12
     split_jump: float = 0.3
@@ -227,11 +232,13 @@ class PerceptionConfig:
     wall_end_memory: float = 60.0
     max_wall_ends: int = 16
     piece_shape: PieceShape = "capsule"
+    split_corners: float = 0.0
 
     def __post_init__(self) -> None:
         _check_choices(self)
         _check_numbers(self, non_negative=("split_jump", "max_cluster_length", "memory",
-                                           "lost_peer_coast", "wall_end_memory"),
+                                           "lost_peer_coast", "wall_end_memory",
+                                           "split_corners"),
                        positive=("lost_peer_window",))
         check(isinstance(self.lost_peers, bool), "PerceptionConfig", "lost_peers",
               self.lost_peers, "True or False")

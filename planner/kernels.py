@@ -316,13 +316,58 @@ def fit_circles(P, first, stop, origin, max_fit_radius, fit_tol, min_points, cen
                      and rms <= fit_tol and behind)
 
 
-@numba.njit(i8(R2, R1, RB1, RB1, RI1, RI1, RI1, R1, f8, f8, R2, R1, RB1, W2, W1, WI1, WI1,
-               WI1), **_JIT)
+@numba.njit(**_JIT)
+def _farthest_from_chord(P, i0, i1):  # pragma: no cover - compiled
+    """(index, distance) of the point of P[i0 + 1:i1] farthest from the chord P[i0]-P[i1]."""
+    ax, ay = P[i0, 0], P[i0, 1]
+    hx, hy = P[i1, 0] - ax, P[i1, 1] - ay
+    far, d_far = i0, -1.0
+    for j in range(i0 + 1, i1):
+        x, y = _on_segment(P[j, 0], P[j, 1], ax, ay, hx, hy)
+        d = math.hypot(P[j, 0] - x, P[j, 1] - y)
+        if d > d_far:
+            far, d_far = j, d
+    return far, d_far
+
+
+@numba.njit(**_JIT)
+def _cover_piece(P, ranges, i0, i1, k, origin, ray_step, fit_center, fit_radius, fitted,
+                 center, radius, m):  # pragma: no cover - compiled
+    """center[m], radius[m]: the circle covering points i0..i1 of cluster k."""
+    if fitted[k]:
+        cx, cy = fit_center[k, 0], fit_center[k, 1]
+    else:
+        # The sensor sees only the front of an object: the centre goes behind the piece by
+        # half its chord, along the chord's normal on the far side (a wall seen at a
+        # grazing angle is pushed into the wall, not along the ray). A straight piece of
+        # chord L then protrudes ~0.21 L in front of the wall instead of L / 2, so
+        # waypoints 0.5 m off a wall stay reachable when obstacles bound the regions.
+        cx, cy = 0.5 * (P[i0, 0] + P[i1, 0]), 0.5 * (P[i0, 1] + P[i1, 1])
+        hx, hy = P[i1, 0] - P[i0, 0], P[i1, 1] - P[i0, 1]
+        chord = math.hypot(hx, hy)
+        cm = max(chord, 1e-9)
+        nx, ny = -hy / cm, hx / cm
+        side = np.sign(nx * (cx - origin[0]) + ny * (cy - origin[1]))
+        push = 0.5 * chord * (1.0 if side == 0 else side)
+        cx, cy = cx + push * nx, cy + push * ny
+    cover, pad = -np.inf, -np.inf
+    for j in range(i0, i1 + 1):
+        cover = max(cover, math.hypot(P[j, 0] - cx, P[j, 1] - cy))
+        pad = max(pad, (0.5 * ray_step) * ranges[j])
+    center[m, 0], center[m, 1] = cx, cy
+    radius[m] = max(fit_radius[k], cover) if fitted[k] else cover + pad
+
+
+@numba.njit(i8(R2, R1, RB1, RB1, RI1, RI1, RI1, R1, f8, f8, f8, R2, R1, RB1, W2, W1, WI1,
+               WI1, WI1), **_JIT)
 def cover_clusters(P, ranges, cont, starts, label, first, stop, origin, ray_step,
-                   max_cluster_length, fit_center, fit_radius, fitted, center, radius, start,
-                   end, cluster):  # pragma: no cover - compiled
+                   max_cluster_length, corner_tol, fit_center, fit_radius, fitted, center,
+                   radius, start, end, cluster):  # pragma: no cover - compiled
     """The cover circles of the clusters (`perception.cover_clusters`) into `center` (N, 2),
-    `radius`, `start`, `end`, `cluster` (N,); returns how many."""
+    `radius`, `start`, `end`, `cluster` (N,); returns how many. `corner_tol` > 0: a piece of
+    an unfitted cluster is split at its point farthest from its chord while that point is
+    farther than `corner_tol` and behind the chord seen from `origin` (a corner seen from
+    inside), pieces kept in point order."""
     N = P.shape[0]
     arc = np.empty(N)
     arc[0] = 0.0
@@ -344,35 +389,32 @@ def cover_clusters(P, ranges, cont, starts, label, first, stop, origin, ray_step
                 piece[i] = int(min(math.floor(arc[i] / piece_len), n_pieces - 1))
     m = 0
     i0 = 0
+    todo = np.empty((N, 2), dtype=np.int64)  # pieces still to split, the next on top
     for i in range(1, N + 1):
         if i < N and not starts[i] and piece[i] == piece[i - 1]:
             continue
-        i1 = i - 1  # circle m covers points i0..i1
         k = label[i0]
-        if fitted[k]:
-            cx, cy = fit_center[k, 0], fit_center[k, 1]
-        else:
-            # The sensor sees only the front of an object: the centre goes behind the piece by
-            # half its chord, along the chord's normal on the far side (a wall seen at a
-            # grazing angle is pushed into the wall, not along the ray). A straight piece of
-            # chord L then protrudes ~0.21 L in front of the wall instead of L / 2, so
-            # waypoints 0.5 m off a wall stay reachable when obstacles bound the regions.
-            cx, cy = 0.5 * (P[i0, 0] + P[i1, 0]), 0.5 * (P[i0, 1] + P[i1, 1])
-            hx, hy = P[i1, 0] - P[i0, 0], P[i1, 1] - P[i0, 1]
-            chord = math.hypot(hx, hy)
-            cm = max(chord, 1e-9)
-            nx, ny = -hy / cm, hx / cm
-            side = np.sign(nx * (cx - origin[0]) + ny * (cy - origin[1]))
-            push = 0.5 * chord * (1.0 if side == 0 else side)
-            cx, cy = cx + push * nx, cy + push * ny
-        cover, pad = -np.inf, -np.inf
-        for j in range(i0, i1 + 1):
-            cover = max(cover, math.hypot(P[j, 0] - cx, P[j, 1] - cy))
-            pad = max(pad, (0.5 * ray_step) * ranges[j])
-        center[m, 0], center[m, 1] = cx, cy
-        radius[m] = max(fit_radius[k], cover) if fitted[k] else cover + pad
-        start[m], end[m], cluster[m] = i0, i1 + 1, k
-        m += 1
+        todo[0, 0], todo[0, 1] = i0, i - 1
+        n_todo = 1
+        while n_todo > 0:
+            n_todo -= 1
+            j0, j1 = todo[n_todo, 0], todo[n_todo, 1]  # circle m covers points j0..j1
+            if corner_tol > 0 and not fitted[k] and j1 - j0 >= 2:
+                far, d_far = _farthest_from_chord(P, j0, j1)
+                hx, hy = P[j1, 0] - P[j0, 0], P[j1, 1] - P[j0, 1]
+                # only a corner behind the chord (seen from inside): the capsule grown to it
+                # bulges towards the sensor; in front of it (a tree's arc), it is tight there
+                behind = ((hx * (P[far, 1] - P[j0, 1]) - hy * (P[far, 0] - P[j0, 0]))
+                          * (hx * (origin[1] - P[j0, 1]) - hy * (origin[0] - P[j0, 0])) < 0)
+                if d_far > corner_tol and behind:
+                    todo[n_todo, 0], todo[n_todo, 1] = far + 1, j1
+                    todo[n_todo + 1, 0], todo[n_todo + 1, 1] = j0, far
+                    n_todo += 2
+                    continue
+            _cover_piece(P, ranges, j0, j1, k, origin, ray_step, fit_center, fit_radius,
+                         fitted, center, radius, m)
+            start[m], end[m], cluster[m] = j0, j1 + 1, k
+            m += 1
         i0 = i
     return m
 

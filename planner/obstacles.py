@@ -206,7 +206,7 @@ class LidarObstacles:
             ego.lidar, self.ray_angles, self.lidar_range, scan_p, scan_heading,
             split_jump=cfg.split_jump, max_cluster_length=cfg.max_cluster_length,
             peer_positions=heard[0], peer_radii=heard[1], max_circles=cfg.max_circles,
-            peer_margin=PEER_MARGIN, bridge=cfg.bridge_rays,
+            peer_margin=PEER_MARGIN, bridge=cfg.bridge_rays, split_corners=cfg.split_corners,
         )
         followed, circles = self.lost_peers(ego, circles, clusters, ego.time - ego.lidar_age)
         # the wall ends test the lost peers the lidar follows too (when it added some)

@@ -238,15 +238,18 @@ class Circles:
 
 
 def cover_clusters(
-    clusters: ScanClusters, fits: CircleFits, max_cluster_length: float = 1.0
+    clusters: ScanClusters, fits: CircleFits, max_cluster_length: float = 1.0,
+    split_corners: float = 0.0,
 ) -> Circles:
     """Stage 3: circles covering every cluster, in cluster order.
 
     A fitted cluster is its fitted circle (grown to cover its points). Any other cluster is cut
     into pieces of equal arc length no longer than ``max_cluster_length`` (0: one piece per
-    cluster), each covered by one circle: centre at the midpoint of the piece's end points
-    pushed behind it by half its chord, radius to its farthest point plus half the ray spacing
-    at that point's range.
+    cluster); with ``split_corners`` > 0 a piece is split again at its return farthest from
+    its chord (between its end returns) while that one is farther than ``split_corners`` m
+    (a corner: two straight pieces, not one across it). Each piece is covered by one circle:
+    centre at the midpoint of the piece's end points pushed behind it by half its chord,
+    radius to its farthest point plus half the ray spacing at that point's range.
     """
     N = clusters.points.shape[0]
     if N == 0:
@@ -257,8 +260,8 @@ def cover_clusters(
     m = kernels.cover_clusters(
         clusters.points, clusters.ranges, clusters.cont, clusters.starts, clusters.label,
         clusters.first, clusters.stop, clusters.origin, float(clusters.ray_step),
-        float(max_cluster_length), fits.center, fits.radius, fits.fitted, center, radius, start,
-        stop, cluster)
+        float(max_cluster_length), float(split_corners), fits.center, fits.radius, fits.fitted,
+        center, radius, start, stop, cluster)
     return Circles(center=center[:m], radius=radius[:m], start=start[:m], stop=stop[:m],
                    cluster=cluster[:m])
 
@@ -310,6 +313,7 @@ def scan_circles_and_fits(
     min_fit_points: int = 5,
     wrap: bool | None = None,
     bridge: int = 0,
+    split_corners: float = 0.0,
 ) -> tuple[Circles, ScanClusters, CircleFits]:
     """Obstacle circles from one scan, nearest first, the scan's clusters (whose ``points``
     are every return, for a caller that needs them too) and their circle fits.
@@ -320,6 +324,7 @@ def scan_circles_and_fits(
     ``max_fit_radius`` defaults to ``max_cluster_length / 2`` (no cap when that is 0).
     ``wrap``: whether the first and last rays are neighbours; None detects a 360 degree scan.
     ``bridge``: no-returns a cluster may go on across (see `cluster_scan`).
+    ``split_corners``: see `cover_clusters`.
     ``peer_positions`` (K, 2) / ``peer_radii`` (K,): known peers whose returns are dropped.
     """
     ranges, angles = _scan_arrays(ranges, angles)
@@ -328,7 +333,7 @@ def scan_circles_and_fits(
     clusters = cluster_scan(ranges, angles, max_range, position, heading, split_jump, wrap,
                             bridge)
     fits = fit_circles(clusters, max_fit_radius, fit_tol, min_fit_points)
-    circles = cover_clusters(clusters, fits, max_cluster_length)
+    circles = cover_clusters(clusters, fits, max_cluster_length, split_corners)
     circles = drop_peers(circles, clusters, peer_positions, peer_radii, peer_margin)
     return keep_nearest(circles, clusters.origin, max_circles), clusters, fits
 
