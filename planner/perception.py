@@ -247,7 +247,8 @@ def cover_clusters(
     into pieces of equal arc length no longer than ``max_cluster_length`` (0: one piece per
     cluster); with ``split_corners`` > 0 a piece is split again at its return farthest from
     its chord (between its end returns) while that one is farther than ``split_corners`` m
-    (a corner: two straight pieces, not one across it). Each piece is covered by one circle:
+    and behind the chord seen from the sensor (a corner seen from inside: two straight pieces,
+    not one across it; a convex arc is left whole). Each piece is covered by one circle:
     centre at the midpoint of the piece's end points pushed behind it by half its chord,
     radius to its farthest point plus half the ray spacing at that point's range.
     """
