@@ -136,7 +136,7 @@ def main() -> None:
     print("| preset (backend) | robots | RTF (sim s / wall s) | x paper's | ms per env step | "
           "planner ms per robot | mean robots active |")
     print("|---|---:|---:|---:|---:|---:|---:|")
-    paper_rtf: dict[int, float] = {}
+    paper_rtf: dict[int, float] = {}  # the reference: paper runs first
     for preset in ("paper", "best"):
         cfg = PRESETS[preset]()
         for n in (8, 16):

@@ -317,17 +317,23 @@ def fit_circles(P, first, stop, origin, max_fit_radius, fit_tol, min_points, cen
 
 
 @numba.njit(**_JIT)
-def _farthest_from_chord(P, i0, i1):  # pragma: no cover - compiled
-    """(index, distance) of the point of P[i0 + 1:i1] farthest from the chord P[i0]-P[i1]."""
+def _corner(P, i0, i1, origin, tol):  # pragma: no cover - compiled
+    """The point of P[i0 + 1:i1] farthest from the chord P[i0]-P[i1] when it is farther than
+    `tol` and behind the chord seen from `origin` (a corner seen from inside: the capsule
+    grown to it bulges towards the sensor; in front of the chord, on a tree's arc, the
+    capsule is tight where it reaches); else -1."""
     ax, ay = P[i0, 0], P[i0, 1]
     hx, hy = P[i1, 0] - ax, P[i1, 1] - ay
-    far, d_far = i0, -1.0
+    far, d_far = -1, tol
     for j in range(i0 + 1, i1):
         x, y = _on_segment(P[j, 0], P[j, 1], ax, ay, hx, hy)
         d = math.hypot(P[j, 0] - x, P[j, 1] - y)
         if d > d_far:
             far, d_far = j, d
-    return far, d_far
+    if far >= 0 and ((hx * (P[far, 1] - ay) - hy * (P[far, 0] - ax))
+                     * (hx * (origin[1] - ay) - hy * (origin[0] - ax))) >= 0:
+        far = -1
+    return far
 
 
 @numba.njit(**_JIT)
@@ -399,18 +405,13 @@ def cover_clusters(P, ranges, cont, starts, label, first, stop, origin, ray_step
         while n_todo > 0:
             n_todo -= 1
             j0, j1 = todo[n_todo, 0], todo[n_todo, 1]  # circle m covers points j0..j1
-            if corner_tol > 0 and not fitted[k] and j1 - j0 >= 2:
-                far, d_far = _farthest_from_chord(P, j0, j1)
-                hx, hy = P[j1, 0] - P[j0, 0], P[j1, 1] - P[j0, 1]
-                # only a corner behind the chord (seen from inside): the capsule grown to it
-                # bulges towards the sensor; in front of it (a tree's arc), it is tight there
-                behind = ((hx * (P[far, 1] - P[j0, 1]) - hy * (P[far, 0] - P[j0, 0]))
-                          * (hx * (origin[1] - P[j0, 1]) - hy * (origin[0] - P[j0, 0])) < 0)
-                if d_far > corner_tol and behind:
-                    todo[n_todo, 0], todo[n_todo, 1] = far + 1, j1
-                    todo[n_todo + 1, 0], todo[n_todo + 1, 1] = j0, far
-                    n_todo += 2
-                    continue
+            far = _corner(P, j0, j1, origin, corner_tol) if corner_tol > 0 and not fitted[k] \
+                else -1
+            if far >= 0:
+                todo[n_todo, 0], todo[n_todo, 1] = far + 1, j1
+                todo[n_todo + 1, 0], todo[n_todo + 1, 1] = j0, far
+                n_todo += 2
+                continue
             _cover_piece(P, ranges, j0, j1, k, origin, ray_step, fit_center, fit_radius,
                          fitted, center, radius, m)
             start[m], end[m], cluster[m] = j0, j1 + 1, k
@@ -804,21 +805,19 @@ def wall_end_step(state, P, ranges, pos, first, stop, fitted, lidar, angles, hea
     cl, cr = np.empty(2 * K), np.empty(2 * K)
     m = occluding_ends(P, ranges, pos, first, stop, fitted, hit, lidar, ends, ray_step,
                        full_circle, stub, cp, cd, cl, cr)
-    c = 0  # a peer's outline is no wall
+    c = 0  # a peer's outline is no wall; a stub onto one would be cleared by its leaving
     for e in range(m):
-        near = False
+        near, stub_near = False, False
         for j in range(pc.shape[0]):
             if math.hypot(cp[e, 0] - pc[j, 0], cp[e, 1] - pc[j, 1]) - pr[j] <= peer_margin:
                 near = True
                 break
+            qx, qy = _on_segment(pc[j, 0], pc[j, 1], cp[e, 0], cp[e, 1], cl[e] * cd[e, 0],
+                                 cl[e] * cd[e, 1])
+            stub_near |= math.hypot(qx - pc[j, 0], qy - pc[j, 1]) - pr[j] <= peer_margin
         if not near:
-            cp[c], cd[c], cl[c], cr[c] = cp[e], cd[e], cl[e], cr[e]
-            for j in range(pc.shape[0]):  # a stub onto a peer would be cleared by its leaving
-                qx, qy = _on_segment(pc[j, 0], pc[j, 1], cp[e, 0], cp[e, 1], cl[e] * cd[e, 0],
-                                     cl[e] * cd[e, 1])
-                if math.hypot(qx - pc[j, 0], qy - pc[j, 1]) - pr[j] <= peer_margin:
-                    cl[c] = 0.0
-                    break
+            cp[c], cd[c], cr[c] = cp[e], cd[e], cr[e]
+            cl[c] = 0.0 if stub_near else cl[e]
             c += 1
     keep = np.empty(n_old, dtype=np.bool_)
     shown = np.empty(n_old, dtype=np.bool_)

@@ -21,10 +21,10 @@ keep right, robots pass without it (lanes in the arms pressed the robots to the 
 on time 75 -> 62 %, seeds 0-3). A point the plan stops at (the goal, a waypoint to turn back
 at) stays where it is.
 
-Off in `best` (`waypoints.keep_right`). With capsule walls (`perception.piece_shape`), which leave
-a 1 m corridor its width, the sparse maze went from 24.7 % to 61.3 % (30 seeds, `budget=inf`),
-with the bulging circles of 0.6 m pieces to 41.0 %; but the doorway with 8 had two jamb contacts
-(docs/decisions.md).
+In `best` (`waypoints.keep_right`), with capsule walls (`perception.piece_shape`), which leave
+a 1 m corridor its width: every cell on 30 seeds 85.3 -> 88.4 %, the sparse maze 27.3 ->
+70.0 %, 0 contacts; with the bulging circles of 0.6 m pieces lanes took the maze only to
+41.0 % (docs/decisions.md).
 """
 
 from __future__ import annotations

@@ -51,8 +51,7 @@ def peer_discs(ego: EgoObservation) -> tuple[np.ndarray, np.ndarray]:
 
 def circle_rows(circles: Circles, clusters: ScanClusters, fits: CircleFits) -> np.ndarray:
     """(M, 3) rows x, y, r."""
-    return (np.column_stack((circles.center, circles.radius)) if len(circles)
-            else np.zeros((0, 3)))
+    return np.column_stack((circles.center, circles.radius))
 
 
 def capsule_rows(circles: Circles, clusters: ScanClusters, fits: CircleFits) -> np.ndarray:
@@ -69,6 +68,10 @@ def capsule_rows(circles: Circles, clusters: ScanClusters, fits: CircleFits) -> 
 def as_capsules(discs: np.ndarray) -> np.ndarray:
     """(E, 3) circles as (E, 8) rows whose capsule is the circle (a = b = the centre)."""
     return np.column_stack((discs, discs[:, :2], discs[:, :2], discs[:, 2]))
+
+
+def _as_circles(discs: np.ndarray) -> np.ndarray:
+    return discs
 
 
 def nearest(circles: np.ndarray, position: np.ndarray, k: int) -> np.ndarray:
@@ -158,10 +161,6 @@ class WallEndCircles:
             return circles
         merged = np.vstack((circles, self.rows(ends)))
         return merged[nearest(merged, ego.position, self.max_circles)]
-
-
-def _as_circles(discs: np.ndarray) -> np.ndarray:
-    return discs
 
 
 class NoWallEnds:
