@@ -288,7 +288,12 @@ class DeadlockConfig:
     robots needs to turn (at 0.8 rad the ring only pressed inward). A robot is waiting, not
     stuck, while it could still reach its next waypoint by the stamp at `waiting_speed` times
     its top speed (0: never): a robot queued behind one that holds its own schedule then waits
-    for it instead of swerving out of the lane (docs/decisions.md)."""
+    for it instead of swerving out of the lane (docs/decisions.md).
+
+    `give_way` > 0 (ours, `planner.give_way`): a robot steps aside, off its way, for a peer
+    within `give_way` m (between their outlines) ahead of it that stands in a passage too narrow
+    to let it by and is not moving away; it waits there until the peer is out of the passage,
+    for at most `give_way_patience` s at a time."""
 
     rule: DeadlockRule = "right_hand"
     time: float = 0.5
@@ -297,11 +302,13 @@ class DeadlockConfig:
     wall_clearance: float = 0.5
     waypoints_while_escaping: bool = False
     waiting_speed: float = 0.5
+    give_way: float = 0.0
+    give_way_patience: float = 4.0
 
     def __post_init__(self) -> None:
         _check_choices(self)
-        _check_numbers(self, positive=("time",), non_negative=("angle", "wall_clearance",
-                                                                "waiting_speed"))
+        _check_numbers(self, positive=("time", "give_way_patience"),
+                       non_negative=("angle", "wall_clearance", "waiting_speed", "give_way"))
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from mrenv.observation import ObservationLayout
 from planner.bezier import PiecewiseBezier
 from planner.config import InitialAcceleration, PlannerConfig
 from planner.deadline import LATE, Deadline
+from planner.give_way import make_give_way
 from planner.guidance import make_guidance
 from planner.lanes import make_lanes
 from planner.observation import EgoObservation, decode
@@ -158,6 +159,8 @@ class QPPlanner:
         self.guidance = make_guidance(cfg.guidance, layout.ray_angles, layout.lidar_range)
         self.lanes = make_lanes(cfg.waypoints.keep_right, cfg.waypoints.lane_gap,
                                 cfg.regions.safety_margin)
+        self.give_way = make_give_way(cfg.deadlock.give_way, cfg.deadlock.give_way_patience,
+                                      cfg.regions.safety_margin, cfg.waypoints.lane_gap)
         self.regions, region_rows = make_regions(cfg.regions, self.basis, self.ts,
                                                  layout.max_peers, cfg.perception.max_circles)
         # one QP per robot kind, indexed by `is_diff_drive` like the trackers: a differential
@@ -204,6 +207,7 @@ class QPPlanner:
         self.last_plan = None
         self.last_accepted = None
         self.deadlock.reset()
+        self.give_way.reset()
         self.guidance.reset()
         self.obstacles.reset()
         for stack in self.stacks:  # resetting a shared solver twice is harmless
@@ -220,7 +224,8 @@ class QPPlanner:
         prev = self.basis.shift(last[1], ego.time - last[0]) if last is not None else None
         ego, circles = self.obstacles(ego)  # ego's peers now include its lost peers
         target = self.guidance(ego, self.target(ego), circles)
-        target = self.deadlock.aim(ego, self.lanes(ego, target, circles), circles)
+        target = self.give_way(ego, self.lanes(ego, target, circles), circles)
+        target = self.deadlock.aim(ego, target, circles)
         regions = self.regions.build(ego, circles, prev)
         stack = self.stacks[ego.is_diff_drive]
         qp = stack.builder.build(ego, target, circles, regions, prev, last)
