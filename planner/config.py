@@ -293,7 +293,8 @@ class DeadlockConfig:
     `give_way` > 0 (ours, `planner.give_way`): a robot steps aside, off its way, for a peer
     within `give_way` m (between their outlines) ahead of it that stands in a passage too narrow
     to let it by and is not moving away; it waits there until the peer is out of the passage,
-    for at most `give_way_patience` s at a time."""
+    for at most `give_way_patience` s at a time. In best at 1 m: the doorway with 8 robots 40.0 ->
+    52.5 % on 30 seeds, no contacts (docs/decisions.md, "Giving way at a door")."""
 
     rule: DeadlockRule = "right_hand"
     time: float = 0.5
@@ -302,7 +303,7 @@ class DeadlockConfig:
     wall_clearance: float = 0.5
     waypoints_while_escaping: bool = False
     waiting_speed: float = 0.5
-    give_way: float = 0.0
+    give_way: float = 1.0
     give_way_patience: float = 4.0
 
     def __post_init__(self) -> None:
@@ -409,7 +410,7 @@ _PAPER: dict[str, dict[str, Any]] = {
                    "piece_shape": "circle"},
     "solver": {"backend": "proxsuite", "row_selection": False},
     "fallback": {"check_previous": False},
-    "deadlock": {"rule": "none"},
+    "deadlock": {"rule": "none", "give_way": 0.0},
     "guidance": {"mode": "none"},
 }
 # `regions.slide` only acts on buffered regions; the paper's supporting ones ignore it.

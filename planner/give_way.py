@@ -12,13 +12,16 @@ blocks the ego when it is
   aim;
 - not moving away from the ego (faster than 10 % of the ego's top speed);
 - in a passage: the narrowest chord through it, between the ego's obstacles grown by the peer's
-  radius, leaves less than room for the ego beside it (2 (radius + safety margin)) plus the
-  ego's radius.
+  radius, leaves less than room for the ego beside it (2 (radius + safety margin)).
 The ego then aims at a point beside its position, across the line towards the peer, by both
 radii + 2 safety margins + `gap` (its right, or its left where the right has no room; none
 where neither has), comes to rest there without its waypoint terms, and keeps that point until
 no peer blocks it. It yields for at most `patience` s at a time, then not for as long: a peer
 standing in a passage for its own reasons does not hold it for ever.
+
+In best at 1 m. On 30 seeds, every cell: the doorway with 2 / 4 / 6 / 8 robots 96.7 / 95.8 /
+85.0 / 40.0 -> 100 / 100 / 93.9 / 52.5 %, no contacts, no other cell moved by more than two
+robots (docs/decisions.md, "Giving way at a door").
 """
 
 from __future__ import annotations
@@ -40,11 +43,24 @@ CHORD_DIRECTIONS = np.array([[math.cos(a), math.sin(a)] for a in np.arange(6) * 
 
 def narrowest_chord(q: np.ndarray, circles: np.ndarray, inflate: float) -> float:
     """The shortest of six chords through `q` (30 degrees apart) between the obstacles grown by
-    `inflate`: inf in the open or beside one wall, the free width in a corridor or a door."""
+    `inflate`: inf in the open or beside one wall, the free width in a corridor or a door.
+
+    Where `q` lies inside a grown obstacle (a peer beside a jamb, whose circles bulge), the
+    chord between the obstacles grown by half as much, less that half on both ends (negative:
+    a passage narrower than the peer); inf where `q` lies inside an obstacle itself (the remains
+    of the peer's own outline: nothing to judge by)."""
     if len(circles) == 0:
         return math.inf
-    return min(free_along(q, n, circles, inflate) + free_along(q, -n, circles, inflate)
-               for n in CHORD_DIRECTIONS)
+    for grow in (inflate, 0.5 * inflate, 0.0):
+        best = math.inf
+        for n in CHORD_DIRECTIONS:
+            ahead, behind = free_along(q, n, circles, grow), free_along(q, -n, circles, grow)
+            if ahead == 0.0 or behind == 0.0:
+                break
+            best = min(best, ahead + behind)
+        else:
+            return best - 2.0 * (inflate - grow)
+    return math.inf
 
 
 class NoGiveWay:
@@ -80,7 +96,7 @@ class GiveWay:
             return None
         aim = aim / norm
         peers, r = ego.peers, ego.radius
-        room = 2.0 * (r + self.safety_margin) + r
+        room = 2.0 * (r + self.safety_margin)
         for j in np.flatnonzero(peers.present):
             rel = peers.positions[j].astype(np.float64) - p
             d = math.hypot(rel[0], rel[1])

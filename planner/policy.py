@@ -6,7 +6,8 @@ One `act` = one planning cycle (25 Hz by default), a pipeline of stages, each a 
 2. the lidar scan as obstacle circles, from the pose at scan time (`planner.obstacles`, section IV),
    and the peers no longer heard, followed in it, as peers (`planner.lost_peers`);
 3. the aim: target waypoint (`planner.targets`), guidance around obstacles (`planner.guidance`),
-   with `keep_right` a lane to the right of the way (`planner.lanes`), then the deadlock rule;
+   with `keep_right` a lane to the right of the way (`planner.lanes`), a step aside for a peer
+   in a passage (`planner.give_way`), then the deadlock rule;
 4. safe regions: peers forward-simulated (eq. 2), sizes inflated (section V-B), one polytope per
    sample time from separating hyperplanes (section V-C) (`planner.regions`);
 5. the QP of eq. 22: derivative, terminal, waypoint and obstacle costs (eq. 12-18); waypoint,

@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
+import mrenv
 from mrenv.errors import ConfigError
-from planner import PlannerConfig
+from planner import PlannerConfig, make_policies
 from planner.give_way import GiveWay, NoGiveWay, make_give_way, narrowest_chord
 from planner.observation import decode
 from planner.targets import Target
@@ -39,6 +40,11 @@ def test_narrowest_chord_is_the_free_width_of_a_passage() -> None:
     assert narrowest_chord(np.zeros(2), corridor, 0.33) == pytest.approx(1.04, abs=1e-9)
     assert narrowest_chord(np.zeros(2), DOOR, 0.33) == pytest.approx(0.30, abs=1e-9)
     assert narrowest_chord(np.zeros(2), corridor[:61], 0.33) == math.inf
+    # beside the upper jamb, inside its grown circle: the chord grown by half as much, less
+    # that half on both ends, is the door's again
+    assert narrowest_chord(np.array([0.0, 0.2]), DOOR, 0.33) == pytest.approx(0.30, abs=1e-9)
+    # inside a circle itself (the remains of a peer's outline): nothing to judge by
+    assert narrowest_chord(np.array([0.0, 0.55]), DOOR, 0.33) == math.inf
     assert narrowest_chord(np.zeros(2), np.zeros((0, 3)), 0.33) == math.inf
 
 
@@ -59,7 +65,7 @@ def test_the_left_where_the_right_has_no_room() -> None:
 
 
 @pytest.mark.parametrize(("peer", "why"), [
-    ((0.0, 0.0, 1.5, 0.0), "leaving along the ego's way? no: coming towards it"),
+    ((0.0, 0.0, 1.5, 0.0), "in the door, coming towards the ego"),
     ((-0.2, 0.0, -1.0, 0.0), "leaving west faster than 0.2 m/s"),
     ((2.0, 0.0, 0.0, 0.0), "behind the ego"),
     ((-2.5, 0.0, 0.0, 0.0), "more than 1.5 m away between the outlines"),
@@ -91,9 +97,25 @@ def test_the_ego_keeps_its_point_until_the_door_is_free_and_waits_no_longer_than
     assert r(ego(time=8.1), WEST, DOOR) is not WEST
 
 
-def test_off_by_default_and_bad_values_refused() -> None:
+def test_in_best_not_in_the_paper_and_bad_values_refused() -> None:
     assert isinstance(make_give_way(0.0, 4.0, 0.05, 0.05), NoGiveWay)
     assert PlannerConfig.paper().deadlock.give_way == 0.0
+    assert PlannerConfig().deadlock.give_way == 1.0
     for bad in ({"give_way": -1.0}, {"give_way_patience": 0.0}):
         with pytest.raises(ConfigError, match=next(iter(bad))):
             PlannerConfig().replace(deadlock=bad)
+
+
+@pytest.mark.parametrize(("give_way", "arrived"), [(0.0, [False, False]), (1.0, [True, True])])
+def test_two_robots_pass_a_door_when_the_one_outside_gives_way(give_way: float,
+                                                                arrived: list[bool]) -> None:
+    """Known answer, `budget=inf`: the doorway with 2 Fireflies, seed 1. Without the rule both
+    stand in the door for the rest of the 40 s episode (robot 1, on time at its front point,
+    stands on robot 0's way out); with it robot 1 steps aside and both arrive. Neither touches
+    anything."""
+    env = mrenv.parallel_env("doorway", num_robots=2)
+    cfg = PlannerConfig().replace(deadlock={"give_way": give_way},
+                                  deadline={"budget": math.inf})
+    result = mrenv.rollout(env, make_policies(env, cfg), seed=1)
+    assert [r.arrived for r in result.robots] == arrived
+    assert result.robot_collisions == 0 and result.static_collisions == 0

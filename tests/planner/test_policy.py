@@ -437,7 +437,7 @@ def test_paper_and_best_differ_in_the_documented_fields() -> None:
                     ("perception", "memory"), ("perception", "bridge_rays"),
                     ("perception", "lost_peers"), ("perception", "wall_end_memory"),
                     ("guidance", "mode"), ("waypoints", "keep_right"),
-                    ("perception", "piece_shape")}
+                    ("perception", "piece_shape"), ("deadlock", "give_way")}
     paper_cfg = PlannerConfig.paper()
     # the paper's numbers and method (paper() docstring)
     traj = paper_cfg.trajectory

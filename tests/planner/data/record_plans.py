@@ -37,7 +37,7 @@ def before() -> PlannerConfig:
         perception={"memory": 0.0, "bridge_rays": 0, "lost_peers": False,
                     "wall_end_memory": 0.0, "piece_shape": "circle"},
         deadlock={"time": 1.0, "angle": 0.8, "waypoints_while_escaping": True,
-                  "waiting_speed": 0.0},
+                  "waiting_speed": 0.0, "give_way": 0.0},
         guidance={"mode": "none"})
 
 
