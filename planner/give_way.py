@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 
+from planner import kernels
 from planner.lanes import free_along, right_of
 from planner.observation import EgoObservation
 from planner.targets import Target
@@ -51,16 +52,8 @@ def narrowest_chord(q: np.ndarray, circles: np.ndarray, inflate: float) -> float
     of the peer's own outline: nothing to judge by)."""
     if len(circles) == 0:
         return math.inf
-    for grow in (inflate, 0.5 * inflate, 0.0):
-        best = math.inf
-        for n in CHORD_DIRECTIONS:
-            ahead, behind = free_along(q, n, circles, grow), free_along(q, -n, circles, grow)
-            if ahead == 0.0 or behind == 0.0:
-                break
-            best = min(best, ahead + behind)
-        else:
-            return best - 2.0 * (inflate - grow)
-    return math.inf
+    return kernels.narrowest_chord(np.asarray(q, dtype=np.float64), circles, float(inflate),
+                                   CHORD_DIRECTIONS)
 
 
 class NoGiveWay:

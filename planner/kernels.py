@@ -122,22 +122,20 @@ def _disc_span(qx, qy, nx, ny, cx, cy, rho):  # pragma: no cover - compiled
     return along - half, along + half
 
 
-@numba.njit(f8(R1, R1, R2, f8), **_JIT)
-def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
-    """`lanes.free_along`: the distance along the ray q + s n (unit n) to the first obstacle
-    grown by `inflate` whose far side lies ahead; rows are circles (x, y, r) or, with 8
-    columns, capsules (x, y, r, ax, ay, bx, by, t)."""
+@numba.njit(**_JIT)
+def _free(qx, qy, nx, ny, rows, inflate):  # pragma: no cover - compiled
+    """`free_along` from the ray's coordinates."""
     best = np.inf
     capsules = rows.shape[1] == CAPSULE_COLUMNS
     for m in range(rows.shape[0]):
         if not capsules:
-            enter, leave = _disc_span(q[0], q[1], n[0], n[1], rows[m, 0], rows[m, 1],
+            enter, leave = _disc_span(qx, qy, nx, ny, rows[m, 0], rows[m, 1],
                                       rows[m, 2] + inflate)
         else:
             rho = rows[m, 7] + inflate
             ax, ay, bx, by = rows[m, 3], rows[m, 4], rows[m, 5], rows[m, 6]
-            e1, l1 = _disc_span(q[0], q[1], n[0], n[1], ax, ay, rho)
-            e2, l2 = _disc_span(q[0], q[1], n[0], n[1], bx, by, rho)
+            e1, l1 = _disc_span(qx, qy, nx, ny, ax, ay, rho)
+            e2, l2 = _disc_span(qx, qy, nx, ny, bx, by, rho)
             enter, leave = min(e1, e2), max(l1, l2)
             hx, hy = bx - ax, by - ay
             length = math.hypot(hx, hy)
@@ -145,8 +143,8 @@ def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
                 ux, uy = hx / length, hy / length
                 lo_s, hi_s = -np.inf, np.inf
                 for wx, wy, lo, hi in ((ux, uy, 0.0, length), (-uy, ux, -rho, rho)):
-                    x0 = (q[0] - ax) * wx + (q[1] - ay) * wy
-                    dx = n[0] * wx + n[1] * wy
+                    x0 = (qx - ax) * wx + (qy - ay) * wy
+                    dx = nx * wx + ny * wy
                     if abs(dx) < 1e-12:
                         if x0 < lo or x0 > hi:
                             lo_s, hi_s = np.inf, -np.inf
@@ -158,6 +156,33 @@ def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
         if leave > 0.0 and enter < best:  # an obstacle wholly behind q does not bound the way
             best = enter
     return max(best, 0.0)
+
+
+@numba.njit(f8(R1, R1, R2, f8), **_JIT)
+def free_along(q, n, rows, inflate):  # pragma: no cover - compiled
+    """`lanes.free_along`: the distance along the ray q + s n (unit n) to the first obstacle
+    grown by `inflate` whose far side lies ahead; rows are circles (x, y, r) or, with 8
+    columns, capsules (x, y, r, ax, ay, bx, by, t)."""
+    return _free(q[0], q[1], n[0], n[1], rows, inflate)
+
+
+@numba.njit(f8(R1, R2, f8, R2), **_JIT)
+def narrowest_chord(q, rows, inflate, directions):  # pragma: no cover - compiled
+    """`give_way.narrowest_chord` over the unit `directions` (K, 2)."""
+    for level in range(3):
+        grow = inflate * (1.0, 0.5, 0.0)[level]
+        best, inside = np.inf, False
+        for k in range(directions.shape[0]):
+            nx, ny = directions[k, 0], directions[k, 1]
+            ahead = _free(q[0], q[1], nx, ny, rows, grow)
+            behind = _free(q[0], q[1], -nx, -ny, rows, grow)
+            if ahead == 0.0 or behind == 0.0:
+                inside = True
+                break
+            best = min(best, ahead + behind)
+        if not inside:
+            return best - 2.0 * (inflate - grow)
+    return np.inf
 
 
 @numba.njit(nt.UniTuple(f8, 2)(f8, f8, f8, f8, f8, f8), **_JIT)
